@@ -1,0 +1,1 @@
+//! The bus edge: DBC compile and signal codec, signal map, E2E, candump logs, transport.

@@ -1,0 +1,9 @@
+//! The command-line edge: one file per subcommand. Each parses its own arguments (clap),
+//! loads files, and calls into the library; nothing here is needed by the pure core.
+
+pub mod dbc;
+pub mod decode;
+pub mod replay;
+pub mod run;
+pub mod sim_ecu;
+pub mod simulate;
