@@ -1,0 +1,350 @@
+//! From the `can-dbc` syntax tree to a compiled [`Network`]: resolve value types
+//! (`SIG_VALTYPE_`), value tables, comments, cycle times and multiplexing, and check every
+//! signal against its message.
+
+use std::collections::HashMap;
+
+use can_dbc::{AttributeValue, Comment, Dbc, MessageId, MultiplexIndicator, NumericValue};
+
+use super::dbc::{self, DbcError, Network};
+use super::signal::{ByteOrder, Multiplex, Signal, ValueType};
+
+/// Vector's pseudo-message for signals that belong to no message.
+const INDEPENDENT_SIGNALS: &str = "VECTOR__INDEPENDENT_SIG_MSG";
+
+/// Compile a parsed DBC; `file` names it in errors.
+pub(crate) fn compile(dbc: &Dbc, file: &str) -> Result<Network, DbcError> {
+    let mut comments_msg: HashMap<MessageId, &str> = HashMap::new();
+    let mut comments_sig: HashMap<(MessageId, &str), &str> = HashMap::new();
+    for c in &dbc.comments {
+        match c {
+            Comment::Message { id, comment } => {
+                comments_msg.insert(*id, comment.as_str());
+            }
+            Comment::Signal {
+                message_id,
+                name,
+                comment,
+            } => {
+                comments_sig.insert((*message_id, name.as_str()), comment.as_str());
+            }
+            _ => {}
+        }
+    }
+    let mut messages = Vec::with_capacity(dbc.messages.len());
+    for m in &dbc.messages {
+        if m.name == INDEPENDENT_SIGNALS {
+            continue;
+        }
+        let merr = |detail: String| DbcError::Message {
+            file: file.to_string(),
+            message: m.name.clone(),
+            detail,
+        };
+        let (id, extended) = match m.id {
+            MessageId::Standard(id) if id <= 0x7FF => (u32::from(id), false),
+            MessageId::Standard(id) => {
+                return Err(merr(format!("standard identifier 0x{id:X} is over 0x7FF")))
+            }
+            MessageId::Extended(id) => (id, true),
+        };
+        let len = usize::try_from(m.size).unwrap_or(usize::MAX);
+        if len > 8 {
+            return Err(merr(format!(
+                "length {} bytes: classic CAN carries at most 8",
+                m.size
+            )));
+        }
+        let mut signals = Vec::with_capacity(m.signals.len());
+        for s in &m.signals {
+            signals.push(compile_signal(dbc, m, s, len, file, &comments_sig)?);
+        }
+        resolve_multiplexing(dbc, m, &mut signals, file)?;
+        check_overlaps(&m.name, &signals, file)?;
+        let order = decode_order(&m.name, &signals, file)?;
+        let cycle_time_ms = cycle_time(dbc, m.id);
+        messages.push(dbc::new_message(
+            m.name.clone(),
+            id,
+            extended,
+            len,
+            m.transmitter
+                .clone()
+                .unwrap_or_else(|| "Vector__XXX".to_string()),
+            cycle_time_ms,
+            signals,
+            comments_msg.get(&m.id).map(|c| c.to_string()),
+            order,
+        ));
+    }
+    let nodes = dbc.nodes.iter().map(|n| n.0.clone()).collect();
+    Network::assemble(messages, nodes, file)
+}
+
+fn number(v: &NumericValue) -> f64 {
+    match *v {
+        NumericValue::Uint(u) => u as f64,
+        NumericValue::Int(i) => i as f64,
+        NumericValue::Double(d) => d,
+    }
+}
+
+fn compile_signal(
+    dbc: &Dbc,
+    m: &can_dbc::Message,
+    s: &can_dbc::Signal,
+    len: usize,
+    file: &str,
+    comments: &HashMap<(MessageId, &str), &str>,
+) -> Result<Signal, DbcError> {
+    let serr = |detail: String| DbcError::Signal {
+        file: file.to_string(),
+        message: m.name.clone(),
+        signal: s.name.clone(),
+        detail,
+    };
+    let byte_order = match s.byte_order {
+        can_dbc::ByteOrder::LittleEndian => ByteOrder::Intel,
+        can_dbc::ByteOrder::BigEndian => ByteOrder::Motorola,
+    };
+    let mut value_type = match s.value_type {
+        can_dbc::ValueType::Signed => ValueType::Signed,
+        can_dbc::ValueType::Unsigned => ValueType::Unsigned,
+    };
+    match dbc.extended_value_type_for_signal(m.id, &s.name) {
+        Some(can_dbc::SignalExtendedValueType::IEEEfloat32Bit) => value_type = ValueType::Float32,
+        Some(can_dbc::SignalExtendedValueType::IEEEdouble64bit) => value_type = ValueType::Float64,
+        Some(can_dbc::SignalExtendedValueType::SignedOrUnsignedInteger) | None => {}
+    }
+    let start_bit =
+        u32::try_from(s.start_bit).map_err(|_| serr("start bit out of range".into()))?;
+    let size = u32::try_from(s.size).map_err(|_| serr("length out of range".into()))?;
+    if size == 0 || size > 64 {
+        return Err(serr(format!("length {size} bits: must be 1 to 64")));
+    }
+    match (value_type, size) {
+        (ValueType::Float32, 32) | (ValueType::Float64, 64) => {}
+        (ValueType::Float32, _) => return Err(serr(format!("float32 signal with {size} bits"))),
+        (ValueType::Float64, _) => return Err(serr(format!("float64 signal with {size} bits"))),
+        _ => {}
+    }
+    if !s.factor.is_finite() || !s.offset.is_finite() {
+        return Err(serr("factor and offset must be finite".into()));
+    }
+    if s.factor == 0.0 {
+        return Err(serr("factor is 0".into()));
+    }
+    let layout = dbc::layout(byte_order, start_bit, size, len).ok_or_else(|| {
+        let order = match byte_order {
+            ByteOrder::Intel => "Intel",
+            ByteOrder::Motorola => "Motorola",
+        };
+        serr(format!(
+            "{order} start bit {start_bit}, {size} bits does not fit the message's {len} bytes"
+        ))
+    })?;
+    let choices = dbc
+        .value_descriptions_for_signal(m.id, &s.name)
+        .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
+        .unwrap_or_default();
+    Ok(Signal {
+        name: s.name.clone(),
+        start_bit,
+        size,
+        byte_order,
+        value_type,
+        factor: s.factor,
+        offset: s.offset,
+        min: number(&s.min),
+        max: number(&s.max),
+        unit: s.unit.clone(),
+        receivers: s.receivers.clone(),
+        multiplex: Multiplex::Plain,
+        is_multiplexor: matches!(
+            s.multiplexer_indicator,
+            MultiplexIndicator::Multiplexor
+                | MultiplexIndicator::MultiplexorAndMultiplexedSignal(_)
+        ),
+        choices,
+        comment: comments
+            .get(&(m.id, s.name.as_str()))
+            .map(|c| c.to_string()),
+        layout,
+    })
+}
+
+/// Attach every multiplexed signal to its multiplexor: by `SG_MUL_VAL_` (extended
+/// multiplexing) where given, else to the message's single `M` signal.
+fn resolve_multiplexing(
+    dbc: &Dbc,
+    m: &can_dbc::Message,
+    signals: &mut [Signal],
+    file: &str,
+) -> Result<(), DbcError> {
+    let serr = |sig: &str, detail: String| DbcError::Signal {
+        file: file.to_string(),
+        message: m.name.clone(),
+        signal: sig.to_string(),
+        detail,
+    };
+    let switches: Vec<usize> = signals
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.is_multiplexor)
+        .map(|(i, _)| i)
+        .collect();
+    for &i in &switches {
+        if signals[i].value_type != ValueType::Unsigned {
+            return Err(serr(
+                &signals[i].name,
+                "a multiplexor must be an unsigned integer".into(),
+            ));
+        }
+    }
+    let extended: Vec<&can_dbc::ExtendedMultiplex> = dbc
+        .extended_multiplex
+        .iter()
+        .filter(|e| e.message_id == m.id)
+        .collect();
+    for (i, src) in m.signals.iter().enumerate() {
+        let value = match src.multiplexer_indicator {
+            MultiplexIndicator::MultiplexedSignal(v)
+            | MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => v,
+            MultiplexIndicator::Plain | MultiplexIndicator::Multiplexor => continue,
+        };
+        let ext = extended.iter().find(|e| e.signal_name == src.name);
+        let (switch, values) = if let Some(e) = ext {
+            let sw = signals
+                .iter()
+                .position(|s| s.name == e.multiplexor_signal_name && s.is_multiplexor)
+                .ok_or_else(|| {
+                    serr(
+                        &src.name,
+                        format!(
+                            "SG_MUL_VAL_ names {} which is not a multiplexor",
+                            e.multiplexor_signal_name
+                        ),
+                    )
+                })?;
+            (
+                sw,
+                e.mappings
+                    .iter()
+                    .map(|r| (r.min_value, r.max_value))
+                    .collect(),
+            )
+        } else {
+            let plain: Vec<usize> = switches
+                .iter()
+                .copied()
+                .filter(|&j| {
+                    j != i && m.signals[j].multiplexer_indicator == MultiplexIndicator::Multiplexor
+                })
+                .collect();
+            match plain.as_slice() {
+                [sw] => (*sw, vec![(value, value)]),
+                [] => {
+                    return Err(serr(
+                        &src.name,
+                        "multiplexed, but the message has no multiplexor".into(),
+                    ))
+                }
+                _ => {
+                    return Err(serr(
+                        &src.name,
+                        "several multiplexors and no SG_MUL_VAL_ entry saying which one selects it"
+                            .into(),
+                    ))
+                }
+            }
+        };
+        if switch == i {
+            return Err(serr(&src.name, "multiplexed by itself".into()));
+        }
+        signals[i].multiplex = Multiplex::Multiplexed { switch, values };
+    }
+    Ok(())
+}
+
+/// Two signals may share bits only when they can never be in the same frame: both selected by
+/// the same multiplexor with disjoint value ranges.
+fn check_overlaps(message: &str, signals: &[Signal], file: &str) -> Result<(), DbcError> {
+    for (i, a) in signals.iter().enumerate() {
+        for b in &signals[i + 1..] {
+            if a.layout.payload_mask() & b.layout.payload_mask() == 0 {
+                continue;
+            }
+            let exclusive = match (&a.multiplex, &b.multiplex) {
+                (
+                    Multiplex::Multiplexed {
+                        switch: sa,
+                        values: va,
+                    },
+                    Multiplex::Multiplexed {
+                        switch: sb,
+                        values: vb,
+                    },
+                ) => {
+                    if sa == sb {
+                        va.iter()
+                            .all(|&(l1, h1)| vb.iter().all(|&(l2, h2)| h1 < l2 || h2 < l1))
+                    } else {
+                        // Nested multiplexing: selected by different multiplexors; cannot be
+                        // decided statically without the tree, accept.
+                        true
+                    }
+                }
+                _ => false,
+            };
+            if !exclusive {
+                return Err(DbcError::Signal {
+                    file: file.to_string(),
+                    message: message.to_string(),
+                    signal: b.name.clone(),
+                    detail: format!("shares bits with signal {}", a.name),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Multiplexors before the signals they select (a topological order; cycles are errors).
+fn decode_order(message: &str, signals: &[Signal], file: &str) -> Result<Vec<usize>, DbcError> {
+    let n = signals.len();
+    let mut depth = vec![0usize; n];
+    for (i, d) in depth.iter_mut().enumerate() {
+        let mut k = i;
+        let mut steps = 0;
+        while let Multiplex::Multiplexed { switch, .. } = &signals[k].multiplex {
+            k = *switch;
+            steps += 1;
+            if steps > n {
+                return Err(DbcError::Signal {
+                    file: file.to_string(),
+                    message: message.to_string(),
+                    signal: signals[i].name.clone(),
+                    detail: "multiplexor chain loops".into(),
+                });
+            }
+        }
+        *d = steps;
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| depth[i]);
+    Ok(order)
+}
+
+/// [ms] `GenMsgCycleTime` of a message (its own value or the attribute default); 0 or absent
+/// means "not cyclic".
+fn cycle_time(dbc: &Dbc, id: MessageId) -> Option<u32> {
+    let v = match dbc.resolved_message_attribute(id, "GenMsgCycleTime")? {
+        AttributeValue::Uint(u) => u32::try_from(*u).ok()?,
+        AttributeValue::Int(i) => u32::try_from(*i).ok()?,
+        AttributeValue::Double(d) if d.is_finite() && *d >= 0.0 && *d <= f64::from(u32::MAX) => {
+            d.round() as u32
+        }
+        _ => return None,
+    };
+    (v > 0).then_some(v)
+}

@@ -1,0 +1,415 @@
+//! A compiled CAN network: a DBC file parsed with `can-dbc` and every signal compiled into a
+//! precomputed extractor (see [`crate::can::signal`]).
+//!
+//! Decoding and encoding are allocation-free: [`Message::decode`] writes physical values into
+//! a caller-owned slice, [`Message::encode`] writes payload bytes into a caller-owned buffer.
+//! Everything that can be checked once is checked when the DBC is compiled: signals fit their
+//! message, do not overlap, multiplexors exist and are unsigned integers, floats have 32 or 64
+//! bits. Errors name the file, the message and the signal.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use super::signal::{self, ByteOrder, Layout, Multiplex, Signal, ValueType};
+
+/// The vehicle network DBC shipped with tvgw, compiled in.
+pub const EMBEDDED_DBC: &str = include_str!("../../dbc/tvgw.dbc");
+
+/// Name under which the embedded DBC reports errors.
+pub const EMBEDDED_DBC_NAME: &str = "dbc/tvgw.dbc (embedded)";
+
+/// Name of the E2E counter signal (design rule: 4 bits, +1 mod 16 per transmission).
+pub const COUNTER_SIGNAL: &str = "COUNTER";
+/// Name of the E2E checksum signal (design rule: 8 bits on a byte boundary, CRC-8/SAE-J1850).
+pub const CHECKSUM_SIGNAL: &str = "CHECKSUM";
+
+/// A DBC that cannot be used. Every variant names the file (`file`) it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum DbcError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {error}")]
+    Io {
+        file: String,
+        #[source]
+        error: std::io::Error,
+    },
+    /// The text is not a DBC (the parser's message carries line and column).
+    #[error("{file}: DBC does not parse: {detail}")]
+    Parse { file: String, detail: String },
+    /// A message-level problem (bad ID, duplicate, bad length, multiplexing).
+    #[error("{file}: message {message}: {detail}")]
+    Message {
+        file: String,
+        message: String,
+        detail: String,
+    },
+    /// A signal-level problem (does not fit, overlaps, bad float size, bad multiplexor).
+    #[error("{file}: message {message}: signal {signal}: {detail}")]
+    Signal {
+        file: String,
+        message: String,
+        signal: String,
+        detail: String,
+    },
+}
+
+/// A frame that cannot be decoded with its message. Carries no strings, so creating one does
+/// not allocate; the caller knows the message's name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// The payload is shorter than the message's DBC length.
+    #[error("frame 0x{id:X} has {got} data bytes, its message needs {need}")]
+    TooShort { id: u32, need: usize, got: usize },
+    /// The output slice has fewer slots than the message has signals.
+    #[error("output for message 0x{id:X} has {got} slots, it has {need} signals")]
+    OutputTooShort { id: u32, need: usize, got: usize },
+}
+
+/// Values that cannot be encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    /// `values` does not have one entry per signal.
+    #[error("message 0x{id:X} has {need} signals, {got} values given")]
+    ValueCount { id: u32, need: usize, got: usize },
+    /// The output buffer is shorter than the message.
+    #[error("buffer for message 0x{id:X} has {got} bytes, the message needs {need}")]
+    BufferTooShort { id: u32, need: usize, got: usize },
+    /// A multiplexor that selects present signals is NaN.
+    #[error("message 0x{id:X}: multiplexor signal #{signal} has no value")]
+    MultiplexorUnset { id: u32, signal: usize },
+}
+
+/// What [`Message::encode`] had to change: values outside the DBC range (or what the bits hold)
+/// were clamped, NaN values and signals of inactive multiplex groups were left at raw 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EncodeReport {
+    /// Number of signals whose value was clamped.
+    pub clamped: usize,
+    /// Index of the first clamped signal.
+    pub first_clamped: Option<usize>,
+    /// Number of signals left out (NaN value, or multiplexed and not selected).
+    pub skipped: usize,
+}
+
+impl EncodeReport {
+    /// Every value was encoded as given (within one resolution step).
+    pub fn is_clean(&self) -> bool {
+        self.clamped == 0
+    }
+}
+
+/// A compiled message (`BO_`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Message {
+    /// Message name as in the DBC.
+    pub name: String,
+    /// CAN identifier without flags (11 or 29 bits).
+    pub id: u32,
+    /// 29-bit identifier.
+    pub extended: bool,
+    /// [byte] payload length (DLC), at most 8.
+    pub len: usize,
+    /// Transmitting node (`Vector__XXX` when none).
+    pub sender: String,
+    /// [ms] `GenMsgCycleTime`, `None` for messages that are not sent cyclically.
+    pub cycle_time_ms: Option<u32>,
+    /// Signals in DBC order.
+    pub signals: Vec<Signal>,
+    /// Index of the E2E `COUNTER` signal, when it follows the design rule (4-bit unsigned, raw).
+    pub counter: Option<usize>,
+    /// Index of the E2E `CHECKSUM` signal, when it follows the design rule (8-bit unsigned,
+    /// raw, on a byte boundary).
+    pub checksum: Option<usize>,
+    /// `CM_` comment, if any.
+    pub comment: Option<String>,
+    /// Decode order: multiplexors before the signals they select.
+    order: Vec<usize>,
+    /// [byte] payload index of the CHECKSUM byte.
+    checksum_byte: Option<usize>,
+}
+
+impl Message {
+    /// Index of the signal called `name`.
+    pub fn signal_index(&self, name: &str) -> Option<usize> {
+        self.signals.iter().position(|s| s.name == name)
+    }
+
+    /// [byte] payload index of the CHECKSUM byte, when the message is E2E protected.
+    pub fn checksum_byte(&self) -> Option<usize> {
+        self.checksum_byte
+    }
+
+    /// Decode a payload: `out[i]` = physical value of `signals[i]`; signals of multiplex groups
+    /// not selected by the frame get NaN. No allocation. Bytes beyond `len` are ignored.
+    pub fn decode(&self, data: &[u8], out: &mut [f64]) -> Result<(), DecodeError> {
+        if data.len() < self.len {
+            return Err(DecodeError::TooShort {
+                id: self.id,
+                need: self.len,
+                got: data.len(),
+            });
+        }
+        if out.len() < self.signals.len() {
+            return Err(DecodeError::OutputTooShort {
+                id: self.id,
+                need: self.signals.len(),
+                got: out.len(),
+            });
+        }
+        let (le, be) = signal::views(&data[..self.len]);
+        for &i in &self.order {
+            let s = &self.signals[i];
+            out[i] = if self.present(s, le, be, out) {
+                s.physical(s.raw(le, be))
+            } else {
+                f64::NAN
+            };
+        }
+        Ok(())
+    }
+
+    /// Whether `s` is present in a frame whose multiplexors were already decoded into `out`.
+    #[inline]
+    fn present(&self, s: &Signal, le: u64, be: u64, out: &[f64]) -> bool {
+        match &s.multiplex {
+            Multiplex::Plain => true,
+            Multiplex::Multiplexed { switch, values } => {
+                if out[*switch].is_nan() {
+                    return false;
+                }
+                let r = self.signals[*switch].raw(le, be);
+                values.iter().any(|&(lo, hi)| r >= lo && r <= hi)
+            }
+        }
+    }
+
+    /// Raw bits of signal `i` of a payload (for counters, checksums and multiplexors).
+    /// `None` when the payload is shorter than the message or `i` is out of range.
+    pub fn raw(&self, data: &[u8], i: usize) -> Option<u64> {
+        if data.len() < self.len {
+            return None;
+        }
+        let (le, be) = signal::views(&data[..self.len]);
+        self.signals.get(i).map(|s| s.raw(le, be))
+    }
+
+    /// Encode physical values (`values[i]` for `signals[i]`) into `out[..len]`; the rest of
+    /// `out` is untouched. Bits no signal covers are 0. NaN values, and signals of multiplex
+    /// groups the multiplexor does not select, stay raw 0. Values outside the DBC range are
+    /// clamped and counted in the report. No allocation.
+    pub fn encode(&self, values: &[f64], out: &mut [u8]) -> Result<EncodeReport, EncodeError> {
+        if values.len() != self.signals.len() {
+            return Err(EncodeError::ValueCount {
+                id: self.id,
+                need: self.signals.len(),
+                got: values.len(),
+            });
+        }
+        if out.len() < self.len {
+            return Err(EncodeError::BufferTooShort {
+                id: self.id,
+                need: self.len,
+                got: out.len(),
+            });
+        }
+        let mut report = EncodeReport::default();
+        let (mut le, mut be) = (0u64, 0u64);
+        for &i in &self.order {
+            let s = &self.signals[i];
+            if let Multiplex::Multiplexed {
+                switch,
+                values: sel,
+            } = &s.multiplex
+            {
+                let sw = &self.signals[*switch];
+                let v = values[*switch];
+                if v.is_nan() {
+                    if values[i].is_nan() {
+                        report.skipped += 1;
+                        continue;
+                    }
+                    return Err(EncodeError::MultiplexorUnset {
+                        id: self.id,
+                        signal: *switch,
+                    });
+                }
+                let (r, _) = sw.to_raw(v);
+                if !sel.iter().any(|&(lo, hi)| r >= lo && r <= hi) {
+                    report.skipped += 1;
+                    continue;
+                }
+            }
+            let v = values[i];
+            if v.is_nan() {
+                report.skipped += 1;
+                continue;
+            }
+            let (raw, clamped) = s.to_raw(v);
+            if clamped {
+                report.clamped += 1;
+                report.first_clamped.get_or_insert(i);
+            }
+            s.layout.insert(raw, &mut le, &mut be);
+        }
+        signal::merge(le, be, &mut out[..self.len]);
+        Ok(report)
+    }
+
+    /// Overwrite the raw bits of signal `i` in `data` (E2E counter and checksum). Returns
+    /// `false` when `i` is out of range or `data` is shorter than the message.
+    pub fn write_raw(&self, data: &mut [u8], i: usize, raw: u64) -> bool {
+        let Some(s) = self.signals.get(i) else {
+            return false;
+        };
+        if data.len() < self.len {
+            return false;
+        }
+        let (le, _) = signal::views(&data[..self.len]);
+        let (mut l, mut b) = (0u64, 0u64);
+        s.layout.insert(raw, &mut l, &mut b);
+        // Both views describe the same bytes: bring the Motorola view into Intel numbering.
+        let bits = l | b.swap_bytes();
+        let merged = (le & !s.layout.payload_mask()) | bits;
+        data[..self.len].copy_from_slice(&merged.to_le_bytes()[..self.len]);
+        true
+    }
+}
+
+/// A compiled network: every message of a DBC.
+#[derive(Clone, Debug)]
+pub struct Network {
+    /// Messages in DBC order.
+    pub messages: Vec<Message>,
+    /// Node names (`BU_`).
+    pub nodes: Vec<String>,
+    /// Where the DBC came from (file name), for messages.
+    pub source: String,
+    by_id: HashMap<(u32, bool), usize>,
+    by_name: HashMap<String, usize>,
+}
+
+impl Network {
+    /// Parse and compile DBC text; `source` names the file in errors.
+    pub fn parse(text: &str, source: &str) -> Result<Network, DbcError> {
+        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
+            file: source.to_string(),
+            detail: e.to_string(),
+        })?;
+        super::compile::compile(&dbc, source)
+    }
+
+    /// Read, parse and compile a DBC file.
+    pub fn from_file(path: &Path) -> Result<Network, DbcError> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|error| DbcError::Io {
+            file: file.clone(),
+            error,
+        })?;
+        // DBC files are often Windows-1252; keep ASCII intact and replace the rest.
+        let text = String::from_utf8_lossy(&bytes);
+        Network::parse(&text, &file)
+    }
+
+    /// The network compiled into tvgw (`dbc/tvgw.dbc`). A test guarantees it compiles.
+    pub fn embedded() -> Network {
+        match Network::parse(EMBEDDED_DBC, EMBEDDED_DBC_NAME) {
+            Ok(n) => n,
+            // Unreachable in a tested build: `tests::embedded_network_compiles` covers it.
+            Err(e) => panic!("the embedded DBC does not compile: {e}"),
+        }
+    }
+
+    /// Index of the message with this identifier.
+    pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
+        self.by_id.get(&(id, extended)).copied()
+    }
+
+    /// Index of the message called `name`.
+    pub fn message_by_name(&self, name: &str) -> Option<usize> {
+        self.by_name.get(name).copied()
+    }
+
+    /// Build the lookup tables; used by the compiler.
+    pub(crate) fn assemble(
+        messages: Vec<Message>,
+        nodes: Vec<String>,
+        source: &str,
+    ) -> Result<Network, DbcError> {
+        let mut by_id = HashMap::new();
+        let mut by_name = HashMap::new();
+        for (i, m) in messages.iter().enumerate() {
+            if by_id.insert((m.id, m.extended), i).is_some() {
+                return Err(DbcError::Message {
+                    file: source.to_string(),
+                    message: m.name.clone(),
+                    detail: format!("identifier 0x{:X} is used by another message", m.id),
+                });
+            }
+            if by_name.insert(m.name.clone(), i).is_some() {
+                return Err(DbcError::Message {
+                    file: source.to_string(),
+                    message: m.name.clone(),
+                    detail: "name is used by another message".to_string(),
+                });
+            }
+        }
+        Ok(Network {
+            messages,
+            nodes,
+            source: source.to_string(),
+            by_id,
+            by_name,
+        })
+    }
+}
+
+/// Build a [`Message`]; used by the compiler.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn new_message(
+    name: String,
+    id: u32,
+    extended: bool,
+    len: usize,
+    sender: String,
+    cycle_time_ms: Option<u32>,
+    signals: Vec<Signal>,
+    comment: Option<String>,
+    order: Vec<usize>,
+) -> Message {
+    let counter = signals
+        .iter()
+        .position(|s| s.name == COUNTER_SIGNAL && is_raw_unsigned(s) && s.size == 4);
+    let checksum = signals.iter().position(|s| {
+        s.name == CHECKSUM_SIGNAL && is_raw_unsigned(s) && s.size == 8 && s.layout.shift % 8 == 0
+    });
+    let checksum_byte = checksum.map(|i| {
+        let m = signals[i].layout.payload_mask();
+        m.trailing_zeros() as usize / 8
+    });
+    Message {
+        name,
+        id,
+        extended,
+        len,
+        sender,
+        cycle_time_ms,
+        signals,
+        counter,
+        checksum,
+        comment,
+        order,
+        checksum_byte,
+    }
+}
+
+fn is_raw_unsigned(s: &Signal) -> bool {
+    s.value_type == ValueType::Unsigned
+        && s.factor == 1.0
+        && s.offset == 0.0
+        && s.multiplex == Multiplex::Plain
+}
+
+/// Compile one signal's layout; `None` when it does not fit `len` bytes.
+pub(crate) fn layout(order: ByteOrder, start: u32, size: u32, len: usize) -> Option<Layout> {
+    Layout::new(order, start, size, len)
+}
