@@ -6,7 +6,11 @@
 //! * [`e2e`]: COUNTER and CRC-8/SAE-J1850 CHECKSUM of every tvgw message.
 //! * [`status`]: the `TVGW_STATUS` contract (STATE values, FAULTS bits).
 //! * [`map`]: the controller's logical inputs and outputs bound to DBC signals, scaled to SI.
+//! * [`candump`]: `candump -L` log lines, read and written.
+//! * [`busload`]: worst-case bus load of the cyclic messages.
 
+pub mod busload;
+pub mod candump;
 mod compile;
 pub mod dbc;
 pub mod e2e;
