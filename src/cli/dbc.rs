@@ -48,7 +48,7 @@ pub fn report(net: &Network, bitrate: f64, signals: bool) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<10} {:<22} {:>3} {:<14} {:>8} {:>9} {:>5} {:>7}",
+        "{:<12} {:<22} {:>3} {:<14} {:>8} {:>9} {:>5} {:>7}",
         "ID", "MESSAGE", "DLC", "SENDER", "CYCLE", "FRAMES/S", "BITS", "LOAD"
     );
     for m in &net.messages {
@@ -70,7 +70,7 @@ pub fn report(net: &Network, bitrate: f64, signals: bool) -> String {
         };
         let _ = writeln!(
             s,
-            "{id:<10} {:<22} {:>3} {:<14} {cycle:>8} {fps:>9} {bits:>5} {load:>7}",
+            "{id:<12} {:<22} {:>3} {:<14} {cycle:>8} {fps:>9} {bits:>5} {load:>7}",
             m.name, m.len, m.sender
         );
         if signals {
