@@ -3,8 +3,43 @@
 //! Estimator, high level (desired yaw rate Eq 18, yaw moment demand Eq 17) and low level
 //! (non-predictive Eq 1-9, MPC Eq 10-19), then the output stage (limits, torque sum).
 //! Equation numbers are those of Jalaliyazdi et al., IMECE2014-38316.
+//!
+//! One file per concern:
+//! * [`params`]: `[controller]` parameters (Table 4, estimator, limits);
+//! * [`model`]: double-track geometry, Eq 16 and Af (Eq 3);
+//! * [`estimator`]: u, v, Fz, Fx, Fy, mu, rho^2 from the bus signals;
+//! * [`reference`]: desired yaw rate (Eq 18) and yaw moment demand (Eq 17);
+//! * [`allocation`]: rho^2, WF and the non-predictive closed form (Eq 5-8);
+//! * [`prediction`]: the MPC's prediction model (Eq 11-16);
+//! * [`mpc`]: Eq 10 / Eq 19 assembled and solved;
+//! * [`block_solver`]: the O(N) block-tridiagonal Cholesky;
+//! * [`output`]: torque accumulation (Eq 9), motor limits, the torque sum;
+//! * [`controller`]: the [`Controller`] that runs them in order.
+//!
+//! Where the paper is wrong or silent (documented in each module): Eq 17's sign is
+//! P (r_d - r); Eq 16's fourth term is Fy_FR; Eq 18 takes the road-wheel angle and k_us in
+//! rad; yaw rates are rad/s throughout; the torque accumulates on the command; Eq 19's
+//! dF_0 is the previous cycle's dF_1; the torque sum is held at the driver's request.
+
+// Loops over the four wheels index several parallel arrays at once, as the equations do.
+#![allow(clippy::needless_range_loop)]
 
 use serde::{Deserialize, Serialize};
+
+pub mod allocation;
+pub mod block_solver;
+pub mod controller;
+pub mod estimator;
+pub mod model;
+pub mod mpc;
+pub mod output;
+pub mod params;
+pub mod prediction;
+pub mod reference;
+
+pub use controller::{Controller, ControllerStatus};
+pub use estimator::Estimate;
+pub use params::{ControllerParams, MAX_HORIZON};
 
 /// Physical inputs of one control cycle, as decoded from the bus and validated.
 /// SI units, ISO 8855 axes (x forward, y left, z up; left turns positive).
@@ -62,16 +97,4 @@ pub enum Mode {
     /// The paper's closed-form MPC, Eq 19.
     #[default]
     Mpc,
-}
-
-/// Controller parameters (paper Table 4 and the estimator's), filled in by the controller.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ControllerParams {}
-
-impl ControllerParams {
-    /// Validate every field; the error names the first bad one as `controller.<field>`.
-    pub fn validate(&self) -> Result<(), crate::vehicle::ParamError> {
-        Ok(())
-    }
 }

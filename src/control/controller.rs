@@ -1,0 +1,290 @@
+//! The controller: estimate, high level (Eq 17-18), low level (Eq 8 or Eq 19), output stage.
+//! One `step` per control cycle; no allocation, no I/O, no clock (the cycle time comes in
+//! with the inputs).
+
+use nalgebra::{Vector3, Vector4};
+
+use super::allocation::{nonpredictive_df, Weights};
+use super::block_solver::BlockTridiagonal;
+use super::estimator::{Estimate, Estimator};
+use super::model::Geometry;
+use super::mpc;
+use super::output::{MotorLimits, OutputStage};
+use super::params::ControllerParams;
+use super::prediction::{predict, Prediction, Targets};
+use super::reference::{desired_yaw_rate, yaw_moment_demand};
+use super::{Inputs, Mode, Outputs};
+use crate::vehicle::VehicleParams;
+
+/// Counters of what the controller had to do besides its job.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ControllerStatus {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles whose inputs had a non-finite value (the driver's even split was sent).
+    pub nonfinite_inputs: u64,
+    /// Cycles where an intermediate (estimate, dF, torque) was non-finite or the low-level
+    /// system was not positive definite: reset to the driver's even split.
+    pub nonfinite_resets: u64,
+    /// Cycles where a motor limit (torque, power, rate, fault) moved a request.
+    pub limited_cycles: u64,
+    /// Cycles where the limits made the driver's torque sum unreachable.
+    pub sum_unmet_cycles: u64,
+    /// Cycles below the minimum control speed (no yaw control).
+    pub low_speed_cycles: u64,
+}
+
+/// The yaw-stability controller of one vehicle.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    mode: Mode,
+    geom: Geometry,
+    params: ControllerParams,
+    weights: Weights,
+    estimator: Estimator,
+    output: OutputStage,
+    /// The previous cycle's applied dF_1 (dF_0 of Eq 19).
+    df_prev: Vector4<f64>,
+    prediction: Prediction,
+    system: BlockTridiagonal<4>,
+    status: ControllerStatus,
+    initialised: bool,
+}
+
+fn inputs_finite(i: &Inputs) -> bool {
+    i.dt_s.is_finite()
+        && i.wheel_speed_radps.iter().all(|x| x.is_finite())
+        && i.steer_wheel_rad.is_finite()
+        && i.yaw_rate_radps.is_finite()
+        && i.ax_mps2.is_finite()
+        && i.ay_mps2.is_finite()
+        && i.motor_torque_nm.iter().all(|x| x.is_finite())
+        && i.driver_torque_nm.is_finite()
+}
+
+fn finite4(v: &[f64; 4]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl Controller {
+    /// A controller for `vehicle` with `params` (both validated by `Config`) in `mode`.
+    pub fn new(vehicle: &VehicleParams, params: &ControllerParams, mode: Mode) -> Controller {
+        let geom = Geometry::new(vehicle);
+        Controller {
+            mode,
+            geom,
+            params: params.clone(),
+            weights: Weights::new(params.error_weight, params.effort_weight),
+            estimator: Estimator::new(geom, params),
+            output: OutputStage::new(MotorLimits::new(vehicle)),
+            df_prev: Vector4::zeros(),
+            prediction: Prediction::default(),
+            system: BlockTridiagonal::default(),
+            status: ControllerStatus::default(),
+            initialised: false,
+        }
+    }
+
+    /// The low-level controller in use.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The latest state estimate.
+    pub fn estimate(&self) -> &Estimate {
+        self.estimator.estimate()
+    }
+
+    /// Counters since construction.
+    pub fn status(&self) -> ControllerStatus {
+        self.status
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &ControllerParams {
+        &self.params
+    }
+
+    /// Back to the driver's even split: the estimator restarts and the next cycle's request
+    /// is the even split (rate limits still apply from the last request sent).
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+        self.df_prev = Vector4::zeros();
+        if self.initialised {
+            let sum: f64 = self.output.command().iter().sum();
+            self.output.set_accumulator([sum / 4.0; 4]);
+        }
+    }
+
+    /// One control cycle.
+    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
+        self.status.cycles += 1;
+        let ts = self.params.sample_time_s;
+        let dt = if inputs.dt_s.is_finite() && inputs.dt_s > 0.0 {
+            inputs.dt_s.clamp(0.1 * ts, 4.0 * ts)
+        } else {
+            ts
+        };
+        let driver = if inputs.driver_torque_nm.is_finite() {
+            inputs.driver_torque_nm
+        } else {
+            0.0
+        };
+        let even = [driver / 4.0; 4];
+        let mut omega = inputs.wheel_speed_radps;
+        for w in omega.iter_mut() {
+            if !w.is_finite() {
+                *w = 0.0;
+            }
+        }
+
+        if !self.initialised {
+            // The first request starts from the driver's even split (no jump from zero is
+            // implied: the rate limit acts from the split).
+            self.output.set_command(even);
+            self.initialised = true;
+        }
+
+        if !inputs_finite(inputs) {
+            self.status.nonfinite_inputs += 1;
+            self.estimator.reset();
+            self.df_prev = Vector4::zeros();
+            return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
+        }
+
+        let est = *self.estimator.update(inputs, dt);
+        if !self.estimator.is_finite() {
+            self.status.nonfinite_resets += 1;
+            self.estimator.reset();
+            self.df_prev = Vector4::zeros();
+            return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
+        }
+
+        // High level: Eq 18, Eq 17 (corrected sign), Fx* from the driver, Fy* held.
+        let g = self.geom;
+        let r_d = desired_yaw_rate(
+            est.delta_rad,
+            est.u_mps,
+            g.wheelbase_m,
+            g.understeer_rad_per_mps2,
+            est.mu,
+        );
+        let gz_ref = yaw_moment_demand(self.params.yaw_gain, r_d, est.yaw_rate_radps);
+        let cg = g.cg_forces(est.delta_rad, &est.fx_n, &est.fy_n);
+        let targets = Targets {
+            fx: driver / g.wheel_radius_m,
+            fy: cg.y,
+            yaw_rate_ref: r_d,
+        };
+
+        let low_speed = est.u_mps.abs() < self.params.min_control_speed_mps;
+        if low_speed {
+            self.status.low_speed_cycles += 1;
+        }
+        let df = match self.mode {
+            Mode::Off => None,
+            _ if low_speed => None,
+            Mode::Nonpredictive => {
+                let af = g.af(est.delta_rad);
+                let e = Vector3::new(targets.fx - cg.x, 0.0, gz_ref - cg.z);
+                let mut wf = Vector4::zeros();
+                for i in 0..4 {
+                    wf[i] = super::allocation::penalty_weight(
+                        self.params.penalty_gain,
+                        self.params.penalty_exponent,
+                        est.rho2[i],
+                    );
+                }
+                let f = Vector4::from(est.fx_n);
+                Some(nonpredictive_df(&af, &self.weights, &wf, &e, &f))
+            }
+            Mode::Mpc => {
+                let af = g.af(est.delta_rad);
+                predict(&g, &self.params, &est, &targets, &mut self.prediction);
+                Some(mpc::solve_df1(
+                    &mut self.system,
+                    &af,
+                    &self.weights,
+                    self.params.smoothness_weight,
+                    &self.prediction,
+                    &self.df_prev,
+                ))
+            }
+        };
+
+        let target = match df {
+            // No yaw control this cycle: the driver's even split.
+            None => {
+                self.df_prev = Vector4::zeros();
+                even
+            }
+            Some(Some(df)) if df.iter().all(|x| x.is_finite()) => {
+                self.df_prev = df;
+                let c = self.output.accumulator();
+                let r = g.wheel_radius_m;
+                let t = [
+                    c[0] + r * df[0],
+                    c[1] + r * df[1],
+                    c[2] + r * df[2],
+                    c[3] + r * df[3],
+                ];
+                if finite4(&t) {
+                    t
+                } else {
+                    self.status.nonfinite_resets += 1;
+                    self.df_prev = Vector4::zeros();
+                    even
+                }
+            }
+            // Not SPD or non-finite: count, back to the even split.
+            Some(_) => {
+                self.status.nonfinite_resets += 1;
+                self.df_prev = Vector4::zeros();
+                even
+            }
+        };
+        self.finish(
+            &target,
+            driver,
+            &omega,
+            inputs,
+            dt,
+            r_d,
+            gz_ref,
+            est.rho2_max,
+        )
+    }
+
+    /// The output stage and the outputs.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        target: &[f64; 4],
+        driver: f64,
+        omega: &[f64; 4],
+        inputs: &Inputs,
+        dt: f64,
+        r_d: f64,
+        gz_ref: f64,
+        rho2_max: f64,
+    ) -> Outputs {
+        let (mut torque, report) =
+            self.output
+                .apply(target, driver, omega, &inputs.motor_fault, dt);
+        if !finite4(&torque) {
+            // Cannot happen with finite arguments; never send it if it does.
+            self.status.nonfinite_resets += 1;
+            torque = [driver / 4.0; 4];
+            self.output.set_command(torque);
+        }
+        self.status.limited_cycles += u64::from(report.limited);
+        self.status.sum_unmet_cycles += u64::from(report.sum_unmet);
+        let clean = |x: f64| if x.is_finite() { x } else { 0.0 };
+        Outputs {
+            torque_nm: torque,
+            yaw_rate_ref_radps: clean(r_d),
+            yaw_moment_req_nm: clean(gz_ref),
+            rho2_max_est: clean(rho2_max),
+        }
+    }
+}

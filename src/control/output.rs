@@ -1,0 +1,275 @@
+//! The output stage: torque accumulation (Eq 9 on the command), motor limits, the torque sum.
+//!
+//! The low level returns a force change dF; the accumulated command is the previous command
+//! plus Reff dF (accumulating on the command, not re-basing on the measured force, which
+//! would leak through motor lag and wheel inertia). Two stages follow, each a least-squares
+//! move into per-wheel boxes that keeps the sum at the driver's request (where the boxes can
+//! reach it; otherwise as close as they allow):
+//!
+//! 1. the hard limits: each motor's torque limit and power limit |T omega| <= Pmax (zero for
+//!    a faulted inverter). The result is the new accumulated command (anti-windup: it never
+//!    runs beyond what the motors can do);
+//! 2. the rate limit around the previous request, inside the hard limits (which win where
+//!    the box would be empty). The result is the request sent.
+//!
+//! Keeping the accumulator ahead of the rate limiter lets `reset` put it back on the driver's
+//! even split while the request still moves there at the rate limit.
+
+use crate::vehicle::VehicleParams;
+
+/// Per-motor limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotorLimits {
+    /// [Nm] peak torque, either sign.
+    pub max_torque_nm: f64,
+    /// [W] peak power, drive and regeneration.
+    pub max_power_w: f64,
+    /// [Nm/s] largest change of a request per second.
+    pub rate_nmps: f64,
+}
+
+impl MotorLimits {
+    /// The vehicle's motor limits.
+    pub fn new(p: &VehicleParams) -> Self {
+        Self {
+            max_torque_nm: p.motor_max_torque_nm,
+            max_power_w: p.motor_max_power_w,
+            rate_nmps: p.motor_torque_rate_nmps,
+        }
+    }
+
+    /// [Nm] the torque magnitude allowed at wheel speed `omega` by the torque and power limits.
+    pub fn torque_bound(&self, omega_radps: f64) -> f64 {
+        let w = omega_radps.abs();
+        if w * self.max_torque_nm > self.max_power_w {
+            self.max_power_w / w
+        } else {
+            self.max_torque_nm
+        }
+    }
+}
+
+/// What the limits did in one cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LimitReport {
+    /// A request was moved by a limit (beyond the equal shift that restores the sum).
+    pub limited: bool,
+    /// The limits made the driver's sum unreachable this cycle.
+    pub sum_unmet: bool,
+}
+
+/// The torque accumulator and the limits.
+#[derive(Clone, Debug)]
+pub struct OutputStage {
+    limits: MotorLimits,
+    /// [Nm] the accumulated command per wheel, inside the hard limits.
+    accumulator: [f64; 4],
+    /// [Nm] the last request sent per wheel.
+    command: [f64; 4],
+}
+
+/// The least-squares move of `target` into the boxes `[lo, hi]` whose sum is `sum`:
+/// T_i = clamp(target_i + lambda, lo_i, hi_i) with the scalar lambda that meets the sum, found
+/// exactly on the piecewise-linear sum(lambda). Returns the request and whether `sum` was
+/// reachable.
+pub fn project_sum(target: &[f64; 4], lo: &[f64; 4], hi: &[f64; 4], sum: f64) -> ([f64; 4], bool) {
+    let at = |lam: f64| {
+        let mut t = [0.0; 4];
+        for i in 0..4 {
+            t[i] = (target[i] + lam).clamp(lo[i], hi[i]);
+        }
+        t
+    };
+    let total = |t: &[f64; 4]| t.iter().sum::<f64>();
+    if sum <= lo.iter().sum::<f64>() {
+        return (*lo, (sum - lo.iter().sum::<f64>()).abs() < 1e-9);
+    }
+    if sum >= hi.iter().sum::<f64>() {
+        return (*hi, (sum - hi.iter().sum::<f64>()).abs() < 1e-9);
+    }
+    let mut bp = [0.0; 8];
+    for i in 0..4 {
+        bp[2 * i] = lo[i] - target[i];
+        bp[2 * i + 1] = hi[i] - target[i];
+    }
+    bp.sort_unstable_by(f64::total_cmp);
+    // sum(lambda) is linear between consecutive breakpoints, sum(bp[0]) = sum(lo) < sum and
+    // sum(bp[7]) = sum(hi) > sum: find the segment and interpolate.
+    let mut s_prev = total(&at(bp[0]));
+    for j in 1..8 {
+        let s = total(&at(bp[j]));
+        if s >= sum {
+            let lam = if s > s_prev {
+                bp[j - 1] + (sum - s_prev) / (s - s_prev) * (bp[j] - bp[j - 1])
+            } else {
+                bp[j]
+            };
+            return (at(lam), true);
+        }
+        s_prev = s;
+    }
+    (*hi, false)
+}
+
+impl OutputStage {
+    /// An output stage whose accumulator starts at zero torque.
+    pub fn new(limits: MotorLimits) -> Self {
+        Self {
+            limits,
+            accumulator: [0.0; 4],
+            command: [0.0; 4],
+        }
+    }
+
+    /// [Nm] the accumulated command per wheel (what the next Reff dF adds to).
+    pub fn accumulator(&self) -> &[f64; 4] {
+        &self.accumulator
+    }
+
+    /// [Nm] the last request sent per wheel.
+    pub fn command(&self) -> &[f64; 4] {
+        &self.command
+    }
+
+    /// Set the accumulator (e.g. to the driver's even split after a reset); the request
+    /// follows at the rate limit.
+    pub fn set_accumulator(&mut self, accumulator: [f64; 4]) {
+        self.accumulator = accumulator;
+    }
+
+    /// Set both the accumulator and the last request (the first cycle, when there is no
+    /// previous request to limit the rate from).
+    pub fn set_command(&mut self, command: [f64; 4]) {
+        self.accumulator = command;
+        self.command = command;
+    }
+
+    /// The limited request for this cycle and its report.
+    ///
+    /// `target` [Nm] is the accumulated request (previous request + Reff dF, or the even
+    /// split), `driver_nm` the driver's total, `omega` [rad/s] the wheel speeds (power limit),
+    /// `fault` the inverters that must get zero torque, `dt` [s] the cycle time (rate limit).
+    /// Every argument must be finite; the result is then finite.
+    pub fn apply(
+        &mut self,
+        target: &[f64; 4],
+        driver_nm: f64,
+        omega: &[f64; 4],
+        fault: &[bool; 4],
+        dt: f64,
+    ) -> ([f64; 4], LimitReport) {
+        let step = self.limits.rate_nmps * dt;
+        let mut hard_lo = [0.0; 4];
+        let mut hard_hi = [0.0; 4];
+        let mut lo = [0.0; 4];
+        let mut hi = [0.0; 4];
+        for i in 0..4 {
+            let bound = if fault[i] {
+                0.0
+            } else {
+                self.limits.torque_bound(omega[i])
+            };
+            hard_lo[i] = -bound;
+            hard_hi[i] = bound;
+            let prev = self.command[i];
+            lo[i] = (-bound).max((prev - step).min(bound));
+            hi[i] = bound.min((prev + step).max(-bound));
+        }
+        let (acc, _) = project_sum(target, &hard_lo, &hard_hi, driver_nm);
+        let (t, reachable) = project_sum(&acc, &lo, &hi, driver_nm);
+        // Limited: the result is not target shifted equally.
+        let shift = (driver_nm - target.iter().sum::<f64>()) / 4.0;
+        let limited = (0..4).any(|i| (t[i] - (target[i] + shift)).abs() > 1e-6);
+        self.accumulator = acc;
+        self.command = t;
+        (
+            t,
+            LimitReport {
+                limited,
+                sum_unmet: !reachable,
+            },
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stage() -> OutputStage {
+        OutputStage::new(MotorLimits::new(&VehicleParams::default()))
+    }
+
+    #[test]
+    fn power_limit_by_hand() {
+        let l = MotorLimits::new(&VehicleParams::default());
+        // 75 kW at 100 rad/s -> 750 Nm; at 50 rad/s the 1000 Nm torque limit holds.
+        assert!((l.torque_bound(100.0) - 750.0).abs() < 1e-12);
+        assert_eq!(l.torque_bound(-50.0), 1000.0);
+    }
+
+    #[test]
+    fn free_projection_is_an_equal_shift() {
+        let (t, ok) = project_sum(
+            &[100.0, -100.0, 50.0, 0.0],
+            &[-1000.0; 4],
+            &[1000.0; 4],
+            450.0,
+        );
+        // sum 50 -> 450: +100 each.
+        assert!(ok);
+        let expect = [200.0, 0.0, 150.0, 100.0];
+        for i in 0..4 {
+            assert!((t[i] - expect[i]).abs() < 1e-9, "{t:?}");
+        }
+    }
+
+    #[test]
+    fn projection_redistributes_around_a_saturated_wheel() {
+        // FL wants 950 + shift but its box ends at 1000: the others take the rest.
+        let (t, ok) = project_sum(&[950.0, 0.0, 0.0, 0.0], &[-1000.0; 4], &[1000.0; 4], 1350.0);
+        assert!(ok);
+        assert_eq!(t[0], 1000.0);
+        for x in &t[1..] {
+            assert!((x - 350.0 / 3.0).abs() < 1e-9, "{t:?}");
+        }
+        assert!((t.iter().sum::<f64>() - 1350.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn unreachable_sum_saturates_every_wheel() {
+        let (t, ok) = project_sum(&[0.0; 4], &[-1000.0; 4], &[1000.0; 4], 5000.0);
+        assert!(!ok);
+        assert_eq!(t, [1000.0; 4]);
+    }
+
+    #[test]
+    fn rate_limit_and_fault() {
+        let mut s = stage();
+        // 20 kNm/s over 5 ms: 100 Nm per cycle from zero.
+        let (t, r) = s.apply(&[1000.0; 4], 4000.0, &[0.0; 4], &[false; 4], 0.005);
+        assert_eq!(t, [100.0; 4]);
+        assert!(r.sum_unmet && r.limited);
+        // A faulted motor gets zero at once, whatever the rate limit.
+        let (t, _) = s.apply(
+            &[100.0; 4],
+            400.0,
+            &[0.0; 4],
+            &[true, false, false, false],
+            0.005,
+        );
+        assert_eq!(t[0], 0.0);
+        assert!((t[1..].iter().sum::<f64>() - 400.0).abs() < 1e-9, "{t:?}");
+    }
+
+    #[test]
+    fn hard_limit_beats_the_rate_limit() {
+        let mut s = stage();
+        s.set_command([1000.0; 4]);
+        // At 150 rad/s the power limit is 500 Nm: drop there at once.
+        let (t, _) = s.apply(&[1000.0; 4], 4000.0, &[150.0; 4], &[false; 4], 0.005);
+        for x in t {
+            assert!((x - 500.0).abs() < 1e-9);
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! Controller parameters: the paper's Table 4 plus what the estimator and the output stage
+//! need. One `[controller]` TOML section; every field has a documented default.
+
+use serde::{Deserialize, Serialize};
+
+use crate::vehicle::{require_positive, ParamError};
+
+/// Largest prediction horizon N the fixed-size MPC storage holds (Eq 10 sums k = 1..N).
+pub const MAX_HORIZON: usize = 32;
+
+/// Controller parameters (SI units; yaw rate in rad/s everywhere).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerParams {
+    /// [s] control period Ts. Table 4: 5 ms. The MPC's prediction step is the same Ts.
+    pub sample_time_s: f64,
+    /// [Nm/(rad/s)] proportional gain P of the yaw moment demand Gz* = P (r_d - r) (Eq 17,
+    /// with the sign that corrects the error). Table 4: 15000.
+    pub yaw_gain: f64,
+    /// [-] diagonal of WE, the weight of the C.G. force/moment error E = (Fx, Fy, Gz)
+    /// (Eq 1, Eq 10). Table 4: diag(0, 0, 1).
+    pub error_weight: [f64; 3],
+    /// [-] scalar of Wdf = wdf I, the weight of the control effort dF (Eq 1, Eq 10).
+    /// Table 4: 80. Must be > 0: Af' WE Af has rank 1 with WE = diag(0,0,1), so Eq 8 needs it.
+    pub effort_weight: f64,
+    /// [-] gamma of the tire-capacity penalty w = gamma (rho^2)^n (Eq 7). Table 4: 0.006.
+    pub penalty_gain: f64,
+    /// [-] exponent n of the tire-capacity penalty (Eq 7). Table 4: 6.
+    pub penalty_exponent: u32,
+    /// [-] scalar of Ws = ws I, the weight of the change dF_k - dF_(k-1) (Eq 10). Table 4: 80.
+    pub smoothness_weight: f64,
+    /// [-] MPC horizon N (Eq 10, Eq 19), 1..=32. Table 4: 10.
+    pub horizon: usize,
+    /// [-] friction coefficient used when the bus has no valid `FRICTION_COEFF`. Default 0.9,
+    /// a dry road (the paper's step steer).
+    pub default_mu: f64,
+    /// [-] mu_x / mu: longitudinal capacity Fxmax = mu_x Fz of Eq 5. Default 1 (a circle).
+    pub mu_x_scale: f64,
+    /// [-] mu_y / mu: lateral capacity Fymax = mu_y Fz of Eq 5. Default 1.
+    pub mu_y_scale: f64,
+    /// [m/s] below this estimated speed the yaw controller hands back to the driver's even
+    /// split (slip angles and Eq 13-14 divide by u). Default 3 m/s.
+    pub min_control_speed_mps: f64,
+    /// [m/s2] standard deviation of the longitudinal accelerometer noise (speed filter
+    /// process noise). Default 0.3.
+    pub speed_accel_noise_mps2: f64,
+    /// [m/s] standard deviation of a wheel-speed-derived speed (speed filter measurement
+    /// noise, grown with the spread of the four wheels). Default 0.05.
+    pub speed_wheel_noise_mps: f64,
+    /// [m/s2] standard deviation of the lateral accelerometer noise (lateral velocity
+    /// observer process noise). Default 0.3.
+    pub lateral_accel_noise_mps2: f64,
+    /// [m/s2] standard deviation of the linear bicycle model's lateral acceleration at low
+    /// lateral acceleration (observer measurement noise); it grows as |ay| approaches mu g,
+    /// where the linear tire no longer holds. Default 0.5.
+    pub lateral_model_noise_mps2: f64,
+    /// [m/s2/sqrt(s)] random-walk intensity of the accelerometer biases the estimator tracks
+    /// (bias variance grows by its square per second). Default 0.02.
+    pub accel_bias_walk: f64,
+    /// [Hz] cut-off of the low-pass filter on wheel and yaw accelerations (numerical
+    /// derivatives of noisy speeds) used by the force estimate. Default 15 Hz.
+    pub derivative_cutoff_hz: f64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            sample_time_s: 0.005,
+            yaw_gain: 15_000.0,
+            error_weight: [0.0, 0.0, 1.0],
+            effort_weight: 80.0,
+            penalty_gain: 0.006,
+            penalty_exponent: 6,
+            smoothness_weight: 80.0,
+            horizon: 10,
+            default_mu: 0.9,
+            mu_x_scale: 1.0,
+            mu_y_scale: 1.0,
+            min_control_speed_mps: 3.0,
+            speed_accel_noise_mps2: 0.3,
+            speed_wheel_noise_mps: 0.05,
+            lateral_accel_noise_mps2: 0.3,
+            lateral_model_noise_mps2: 0.5,
+            accel_bias_walk: 0.02,
+            derivative_cutoff_hz: 15.0,
+        }
+    }
+}
+
+fn require_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field: field.to_string(),
+            value,
+            reason: "must be a finite number, zero or greater",
+        })
+    }
+}
+
+impl ControllerParams {
+    /// Validate every field; the error names the first bad one as `controller.<field>`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        require_positive("controller.sample_time_s", self.sample_time_s)?;
+        require_non_negative("controller.yaw_gain", self.yaw_gain)?;
+        for (i, w) in self.error_weight.iter().enumerate() {
+            require_non_negative(&format!("controller.error_weight[{i}]"), *w)?;
+        }
+        require_positive("controller.effort_weight", self.effort_weight)?;
+        require_non_negative("controller.penalty_gain", self.penalty_gain)?;
+        if self.penalty_exponent > 32 {
+            return Err(ParamError {
+                field: "controller.penalty_exponent".into(),
+                value: f64::from(self.penalty_exponent),
+                reason: "must be an integer from 0 to 32",
+            });
+        }
+        require_non_negative("controller.smoothness_weight", self.smoothness_weight)?;
+        if self.horizon == 0 || self.horizon > MAX_HORIZON {
+            return Err(ParamError {
+                field: "controller.horizon".into(),
+                value: self.horizon as f64,
+                reason: "must be an integer from 1 to 32",
+            });
+        }
+        require_positive("controller.default_mu", self.default_mu)?;
+        require_positive("controller.mu_x_scale", self.mu_x_scale)?;
+        require_positive("controller.mu_y_scale", self.mu_y_scale)?;
+        require_positive(
+            "controller.min_control_speed_mps",
+            self.min_control_speed_mps,
+        )?;
+        let positive = [
+            (
+                "controller.speed_accel_noise_mps2",
+                self.speed_accel_noise_mps2,
+            ),
+            (
+                "controller.speed_wheel_noise_mps",
+                self.speed_wheel_noise_mps,
+            ),
+            (
+                "controller.lateral_accel_noise_mps2",
+                self.lateral_accel_noise_mps2,
+            ),
+            (
+                "controller.lateral_model_noise_mps2",
+                self.lateral_model_noise_mps2,
+            ),
+            ("controller.accel_bias_walk", self.accel_bias_walk),
+            ("controller.derivative_cutoff_hz", self.derivative_cutoff_hz),
+        ];
+        for (field, value) in positive {
+            require_positive(field, value)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table_4_and_valid() {
+        let p = ControllerParams::default();
+        p.validate().unwrap();
+        assert_eq!(p.yaw_gain, 15_000.0);
+        assert_eq!(p.error_weight, [0.0, 0.0, 1.0]);
+        assert_eq!((p.effort_weight, p.smoothness_weight), (80.0, 80.0));
+        assert_eq!((p.penalty_gain, p.penalty_exponent), (0.006, 6));
+        assert_eq!((p.horizon, p.sample_time_s), (10, 0.005));
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let cases: [(ControllerParams, &str); 4] = [
+            (
+                ControllerParams {
+                    horizon: 0,
+                    ..Default::default()
+                },
+                "controller.horizon",
+            ),
+            (
+                ControllerParams {
+                    horizon: 33,
+                    ..Default::default()
+                },
+                "controller.horizon",
+            ),
+            (
+                ControllerParams {
+                    effort_weight: 0.0,
+                    ..Default::default()
+                },
+                "controller.effort_weight",
+            ),
+            (
+                ControllerParams {
+                    sample_time_s: f64::NAN,
+                    ..Default::default()
+                },
+                "controller.sample_time_s",
+            ),
+        ];
+        for (p, field) in cases {
+            assert_eq!(p.validate().unwrap_err().field, field);
+        }
+    }
+
+    #[test]
+    fn toml_section_round_trips_and_rejects_unknown_fields() {
+        let p: ControllerParams = toml::from_str("horizon = 5\nyaw_gain = 30000.0\n").unwrap();
+        assert_eq!((p.horizon, p.yaw_gain), (5, 30_000.0));
+        assert_eq!(p.effort_weight, 80.0);
+        assert!(toml::from_str::<ControllerParams>("horizn = 5\n").is_err());
+    }
+}
