@@ -9,6 +9,7 @@
 
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use super::signal::{self, ByteOrder, Layout, Multiplex, Signal, ValueType};
 
@@ -310,13 +311,17 @@ impl Network {
         Network::parse(&text, &file)
     }
 
-    /// The network compiled into tvgw (`dbc/tvgw.dbc`). A test guarantees it compiles.
+    /// The network compiled into tvgw (`dbc/tvgw.dbc`), compiled once per process and cloned.
+    /// A test guarantees it compiles, so this does not fail in a tested build.
     pub fn embedded() -> Network {
-        match Network::parse(EMBEDDED_DBC, EMBEDDED_DBC_NAME) {
-            Ok(n) => n,
-            // Unreachable in a tested build: `tests::embedded_network_compiles` covers it.
-            Err(e) => panic!("the embedded DBC does not compile: {e}"),
-        }
+        static EMBEDDED: OnceLock<Network> = OnceLock::new();
+        EMBEDDED
+            .get_or_init(|| match Network::parse(EMBEDDED_DBC, EMBEDDED_DBC_NAME) {
+                Ok(n) => n,
+                // Covered by `codec_tests::embedded_network_compiles_with_every_design_message`.
+                Err(e) => panic!("the embedded DBC does not compile: {e}"),
+            })
+            .clone()
     }
 
     /// Index of the message with this identifier.
