@@ -1,0 +1,186 @@
+//! `tvgw decode` and `tvgw dbc` as a user runs them: files and stdin, the DBC flag, malformed
+//! lines reported with their line number and skipped.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+use serde_json::Value;
+use tvgw::can::candump::Record;
+use tvgw::can::{e2e, CanFrame, Network};
+
+fn tvgw() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_tvgw"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// A log with a protected WHEEL_SPEEDS frame, an unknown id, a malformed line, a remote frame.
+fn log_text() -> String {
+    let net = Network::embedded();
+    let m = &net.messages[net.message_by_name("WHEEL_SPEEDS").unwrap()];
+    let mut data = [0u8; 8];
+    m.encode(&[12.34, 20.0, 0.0, 327.64, f64::NAN, f64::NAN], &mut data)
+        .unwrap();
+    e2e::protect(m, 7, &mut data).unwrap();
+    let rec = Record {
+        t_us: 1_436_509_052_249_713,
+        iface: "vcan0".into(),
+        frame: CanFrame::new(m.id, false, &data).unwrap(),
+    };
+    format!(
+        "{rec}\n(1436509052.250000) vcan0 12345678#00\nnot a candump line\n(1436509052.260000) vcan0 0B0#R\n"
+    )
+}
+
+fn check_output(stdout: &[u8]) {
+    let lines: Vec<Value> = String::from_utf8_lossy(stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
+        .collect();
+    assert_eq!(lines.len(), 3);
+    let w = &lines[0];
+    assert_eq!(w["t"].as_f64(), Some(1436509052.249713));
+    assert_eq!(w["iface"], "vcan0");
+    assert_eq!(w["id"], 176);
+    assert_eq!(w["extended"], false);
+    assert_eq!(w["name"], "WHEEL_SPEEDS");
+    let fl = w["signals"]["WHEEL_SPEED_FL"].as_f64().unwrap();
+    assert!(
+        (fl - 12.32).abs() < 1e-9 || (fl - 12.36).abs() < 1e-9,
+        "{fl}"
+    );
+    assert!((w["signals"]["WHEEL_SPEED_RR"].as_f64().unwrap() - 327.64).abs() < 1e-9);
+    assert_eq!(w["signals"]["COUNTER"], 7);
+    assert_eq!(w["e2e"], "ok");
+    assert_eq!(lines[1]["name"], Value::Null);
+    assert_eq!(lines[1]["extended"], true);
+    assert_eq!(lines[1]["signals"].as_object().unwrap().len(), 0);
+    assert_eq!(lines[2]["remote"], true);
+}
+
+#[test]
+fn decode_a_log_file_with_an_explicit_dbc() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("drive.log");
+    std::fs::write(&log, log_text()).unwrap();
+    let out = tvgw()
+        .args(["decode", "--dbc", "dbc/tvgw.dbc"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    check_output(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 3") && err.contains("drive.log"), "{err}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "malformed lines make the exit status 1"
+    );
+}
+
+#[test]
+fn decode_stdin_with_the_embedded_dbc() {
+    let mut child = tvgw()
+        .arg("decode")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(log_text().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    check_output(&out.stdout);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 3"));
+}
+
+#[test]
+fn decode_with_another_dbc_and_clean_log() {
+    // A multiplexed fixture: page 1 carries P1_PRESS and P1_BIG only.
+    let log = "(10.000000) can0 401#0A1122334455667F\n(10.001000) can0 400#0900010000000000\n";
+    let mut child = tvgw()
+        .args(["decode", "--dbc", "tests/fixtures/multiplexed.dbc", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(log.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let s = lines[1]["signals"].as_object().unwrap();
+    assert_eq!(lines[1]["name"], "SIMPLE_MUX");
+    let keys: Vec<&str> = s.keys().map(String::as_str).collect();
+    assert_eq!(keys, ["COMMON", "P1_BIG", "P1_PRESS", "PAGE"]); // serde_json sorts keys
+    assert_eq!(s["P1_PRESS"].as_f64(), Some(128.0));
+    let m = lines[0]["signals"].as_object().unwrap();
+    assert_eq!(m["SEL"], 10);
+    assert!(m.contains_key("S10") && !m.contains_key("S20"));
+}
+
+#[test]
+fn bad_dbc_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("broken.dbc");
+    std::fs::write(
+        &dbc,
+        "VERSION \"\"\n\nBO_ 1 M: 8 A\n SG_ S : 60|8@1+ (1,0) [0|0] \"\" A\n",
+    )
+    .unwrap();
+    let out = tvgw()
+        .args(["decode", "--dbc"])
+        .arg(&dbc)
+        .arg("/dev/null")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        err.contains("broken.dbc") && err.contains("message M") && err.contains("signal S"),
+        "{err}"
+    );
+}
+
+#[test]
+fn dbc_lists_messages_and_bus_load() {
+    let out = tvgw()
+        .args(["dbc", "--dbc", "dbc/tvgw.dbc"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for name in [
+        "WHEEL_SPEEDS",
+        "STEERING",
+        "IMU",
+        "TVGW_STATUS",
+        "ROAD_FRICTION",
+        "BRAKE_ECU",
+    ] {
+        assert!(text.contains(name), "{name}\n{text}");
+    }
+    assert!(text.contains("51.6 %"), "{text}");
+    let out = tvgw()
+        .args(["dbc", "--dbc", "tests/fixtures/long.dbc", "--signals"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("U64"));
+}
