@@ -144,6 +144,7 @@ struct Run {
     max_sum_err: f64,
     final_r: f64,
     final_rd: f64,
+    max_solver_rel_err: f64,
 }
 
 /// A step steer: `steer_deg` at the steering wheel from t = 0.5 s, `secs` long.
@@ -165,6 +166,7 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
         max_sum_err: 0.0,
         final_r: 0.0,
         final_rd: 0.0,
+        max_solver_rel_err: 0.0,
     };
     let (mut n_err, mut n_v) = (0usize, 0usize);
     let steps = (secs / ts) as usize;
@@ -195,6 +197,18 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
             mu: Some(mu),
         };
         let out = c.step(&inputs);
+        if mode == Mode::Mpc && k % 25 == 0 && c.mpc_system().n > 0 {
+            // The O(N) solve of this real cycle's Eq 19 against a dense Cholesky.
+            let sys = c.mpc_system();
+            let (a, b) = sys.to_dense();
+            let x = a.cholesky().expect("Eq 19 is SPD").solve(&b);
+            let mut err = 0.0f64;
+            for i in 0..x.len() {
+                err = err.max((sys.x[i / 4][i % 4] - x[i]).abs());
+            }
+            let rel = err / x.amax().max(1e-300);
+            run.max_solver_rel_err = run.max_solver_rel_err.max(rel);
+        }
         for x in out.torque_nm {
             assert!(x.is_finite() && x.abs() <= vp.motor_max_torque_nm + 1e-9);
         }
@@ -333,5 +347,6 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
         // Torque vectoring redistributes: the sum stays at the driver's zero.
         assert!(run.max_sum_err < 1e-6, "{mode:?}: sum {}", run.max_sum_err);
         assert!(run.peak_rho2 < 1.0, "{mode:?}");
+        assert!(run.max_solver_rel_err < 1e-9, "{}", run.max_solver_rel_err);
     }
 }

@@ -100,6 +100,17 @@ impl Controller {
         self.status
     }
 
+    /// The last Eq 19 system and its solution (MPC mode), for verification against an
+    /// independent solve.
+    pub fn mpc_system(&self) -> &BlockTridiagonal<4> {
+        &self.system
+    }
+
+    /// The last MPC prediction (MPC mode): predicted E_k, F_k, WF_k, rho^2_k, r_k.
+    pub fn prediction(&self) -> &Prediction {
+        &self.prediction
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
