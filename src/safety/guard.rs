@@ -1,0 +1,449 @@
+//! The output guard: the last word on every torque request, independent of the controller.
+//!
+//! Whatever the controller (or a bug upstream) proposes, the guard sends only values that are
+//! finite, within each motor's torque limit, and within the rate limit of the value sent the
+//! cycle before; it also bounds |sum - driver request| and the left/right difference, which
+//! grows with speed (torque vectoring near standstill only turns the car on the spot).
+//! Steps, in order, each counted as a violation when it changes the proposal:
+//!
+//! 1. non-finite proposal -> the even split of the sum target;
+//! 2. sum: shift all four equally onto the sum target (the driver request clamped to what
+//!    four motors can give) when they are more than `sum_tolerance_nm` off;
+//! 3. left/right: move torque from the stronger side to the weaker until |L - R| is within
+//!    `lr_diff_limit_nm(speed)` (the sum is kept);
+//! 4. per-motor clamp to `max_torque_nm`;
+//! 5. rate: step from the last sent value toward the result, all wheels by the same fraction,
+//!    so that no wheel moves more than `max_torque_rate_nmps * dt`. A fraction of a step
+//!    between two values that both satisfy 3 and 4 satisfies them too.
+//!
+//! Guarantees (tested with arbitrary proposals): finite, |T| <= max, |dT| <= rate * dt always;
+//! |L - R| within the larger of this and the last cycle's limit; the sum within tolerance
+//! whenever the rate limit did not bind (a driver step faster than the motors' rate is
+//! followed at the rate limit) and no motor saturates.
+//!
+//! [`TxWhitelist`] holds the (ID, length) pairs we may send; anything else is not sent.
+
+/// Guard limits (from `SafetyParams`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GuardLimits {
+    /// [Nm] largest |request| per motor.
+    pub max_torque_nm: f64,
+    /// [Nm/s] largest change per motor per second.
+    pub max_torque_rate_nmps: f64,
+    /// [Nm] allowed |sum - sum target|.
+    pub sum_tolerance_nm: f64,
+    /// [Nm] allowed |left - right| at standstill.
+    pub lr_diff_min_nm: f64,
+    /// [Nm/(m/s)] increase of the allowed |left - right| per m/s.
+    pub lr_diff_per_mps: f64,
+    /// [Nm] allowed |left - right| at any speed.
+    pub lr_diff_max_nm: f64,
+}
+
+impl GuardLimits {
+    /// [Nm] allowed |(FL + RL) - (FR + RR)| at vehicle speed `speed_mps` [m/s]; a non-finite
+    /// speed gets the standstill limit.
+    pub fn lr_diff_limit_nm(&self, speed_mps: f64) -> f64 {
+        let v = if speed_mps.is_finite() {
+            speed_mps.abs()
+        } else {
+            0.0
+        };
+        (self.lr_diff_min_nm + self.lr_diff_per_mps * v).min(self.lr_diff_max_nm)
+    }
+
+    /// [Nm] the sum the four requests should have for a driver request `driver_nm`.
+    pub fn sum_target_nm(&self, driver_nm: f64) -> f64 {
+        if driver_nm.is_finite() {
+            driver_nm.clamp(-4.0 * self.max_torque_nm, 4.0 * self.max_torque_nm)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Violation bits of one guard step (and counter indices of [`GuardCounters`]).
+pub mod violation {
+    /// A non-finite proposal was replaced.
+    pub const NONFINITE: u32 = 1 << 0;
+    /// The sum was moved onto the target.
+    pub const SUM: u32 = 1 << 1;
+    /// The left/right difference was reduced.
+    pub const LR_DIFF: u32 = 1 << 2;
+    /// A motor's torque was clamped.
+    pub const TORQUE: u32 = 1 << 3;
+    /// The rate limit bound.
+    pub const RATE: u32 = 1 << 4;
+}
+
+/// Violations counted since start, per kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GuardCounters {
+    /// Cycles with a non-finite proposal.
+    pub nonfinite: u64,
+    /// Cycles with the sum corrected.
+    pub sum: u64,
+    /// Cycles with the left/right difference reduced.
+    pub lr_diff: u64,
+    /// Cycles with a motor clamped.
+    pub torque: u64,
+    /// Cycles with the rate limit binding.
+    pub rate: u64,
+}
+
+/// What one guard step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GuardReport {
+    /// [Nm] the torque requests to send, FL, FR, RL, RR.
+    pub torque_nm: [f64; 4],
+    /// `violation::*` bits.
+    pub violations: u32,
+}
+
+/// The guard: limits and the last torque sent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Guard {
+    lim: GuardLimits,
+    last: [f64; 4],
+    counters: GuardCounters,
+}
+
+/// [s] the largest dt the rate limit grants in one cycle (a stalled clock must not open it).
+pub const MAX_RATE_DT_S: f64 = 0.02;
+/// [Nm] changes smaller than this are rounding, not violations.
+const EPS_NM: f64 = 1e-6;
+
+fn left_minus_right(t: &[f64; 4]) -> f64 {
+    (t[0] + t[2]) - (t[1] + t[3])
+}
+
+impl Guard {
+    /// A guard whose last sent value is zero (motors start at rest).
+    pub fn new(lim: GuardLimits) -> Self {
+        Self {
+            lim,
+            last: [0.0; 4],
+            counters: GuardCounters::default(),
+        }
+    }
+
+    /// The limits.
+    pub fn limits(&self) -> &GuardLimits {
+        &self.lim
+    }
+
+    /// [Nm] the last torque sent.
+    pub fn last(&self) -> [f64; 4] {
+        self.last
+    }
+
+    /// Violations counted so far.
+    pub fn counters(&self) -> &GuardCounters {
+        &self.counters
+    }
+
+    /// Guard one proposal. `sum_target_nm` [Nm] is what the four should add up to (the
+    /// driver request, or zero in FAULT), `speed_mps` [m/s] the vehicle speed (0 when unknown:
+    /// the tightest left/right limit), `dt_s` [s] the time since the last call.
+    pub fn apply(
+        &mut self,
+        proposed: [f64; 4],
+        sum_target_nm: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> GuardReport {
+        let lim = self.lim;
+        let target = lim.sum_target_nm(sum_target_nm);
+        let mut v = 0;
+        let mut t = proposed;
+
+        if !t.iter().all(|x| x.is_finite()) {
+            t = [target / 4.0; 4];
+            v |= violation::NONFINITE;
+        }
+
+        let sum: f64 = t.iter().sum();
+        if (sum - target).abs() > lim.sum_tolerance_nm {
+            let shift = (target - sum) / 4.0;
+            t.iter_mut().for_each(|x| *x += shift);
+            v |= violation::SUM;
+        }
+
+        let lr_limit = lim.lr_diff_limit_nm(speed_mps);
+        let d = left_minus_right(&t);
+        if d.abs() > lr_limit {
+            let excess = (d - lr_limit.copysign(d)) / 4.0;
+            t[0] -= excess;
+            t[2] -= excess;
+            t[1] += excess;
+            t[3] += excess;
+            v |= violation::LR_DIFF;
+        }
+
+        for x in t.iter_mut() {
+            let c = x.clamp(-lim.max_torque_nm, lim.max_torque_nm);
+            if (c - *x).abs() > EPS_NM {
+                v |= violation::TORQUE;
+            }
+            *x = c;
+        }
+
+        let dt = if dt_s.is_finite() {
+            dt_s.clamp(0.0, MAX_RATE_DT_S)
+        } else {
+            0.0
+        };
+        let max_step = lim.max_torque_rate_nmps * dt;
+        let largest = t
+            .iter()
+            .zip(self.last.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if largest > max_step + EPS_NM {
+            let s = if largest > 0.0 {
+                max_step / largest
+            } else {
+                0.0
+            };
+            for (x, last) in t.iter_mut().zip(self.last.iter()) {
+                *x = last + s * (*x - last);
+            }
+            v |= violation::RATE;
+        }
+        // Rounding must never push a value past a hard limit.
+        for x in t.iter_mut() {
+            *x = x.clamp(-lim.max_torque_nm, lim.max_torque_nm);
+        }
+
+        self.count(v);
+        self.last = t;
+        GuardReport {
+            torque_nm: t,
+            violations: v,
+        }
+    }
+
+    fn count(&mut self, v: u32) {
+        let c = &mut self.counters;
+        let bump = |n: &mut u64, bit: u32| {
+            if v & bit != 0 {
+                *n += 1;
+            }
+        };
+        bump(&mut c.nonfinite, violation::NONFINITE);
+        bump(&mut c.sum, violation::SUM);
+        bump(&mut c.lr_diff, violation::LR_DIFF);
+        bump(&mut c.torque, violation::TORQUE);
+        bump(&mut c.rate, violation::RATE);
+    }
+}
+
+/// The frames we may send: (raw ID, extended, length). Fixed capacity, no allocation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TxWhitelist {
+    entries: [(u32, bool, usize); TxWhitelist::CAPACITY],
+    len: usize,
+}
+
+impl TxWhitelist {
+    /// Largest number of entries.
+    pub const CAPACITY: usize = 16;
+
+    /// Add an entry; `false` when full.
+    pub fn allow(&mut self, id: u32, extended: bool, len: usize) -> bool {
+        if self.len == Self::CAPACITY {
+            return false;
+        }
+        self.entries[self.len] = (id, extended, len);
+        self.len += 1;
+        true
+    }
+
+    /// Whether a frame with this ID and length may be sent.
+    pub fn allows(&self, id: u32, extended: bool, len: usize) -> bool {
+        self.entries[..self.len].contains(&(id, extended, len))
+    }
+
+    /// Whether `id` is one of ours (any length): seeing it from another node is a conflict.
+    pub fn is_ours(&self, id: u32, extended: bool) -> bool {
+        self.entries[..self.len]
+            .iter()
+            .any(|&(i, e, _)| i == id && e == extended)
+    }
+
+    /// The entries.
+    pub fn entries(&self) -> &[(u32, bool, usize)] {
+        &self.entries[..self.len]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::safety::SafetyParams;
+
+    const DT: f64 = 0.005;
+
+    fn lim() -> GuardLimits {
+        SafetyParams::default().guard_limits()
+    }
+
+    /// A guard that has settled on `t` (many cycles of the same proposal).
+    fn settled(t: [f64; 4], sum: f64, speed: f64) -> Guard {
+        let mut g = Guard::new(lim());
+        for _ in 0..400 {
+            g.apply(t, sum, speed, DT);
+        }
+        g
+    }
+
+    #[test]
+    fn nominal_proposal_passes_unchanged() {
+        let t = [300.0, 100.0, 300.0, 100.0];
+        let g = settled(t, 800.0, 20.0);
+        let mut g2 = g.clone();
+        let r = g2.apply(t, 800.0, 20.0, DT);
+        assert_eq!(r.violations, 0);
+        assert_eq!(r.torque_nm, t);
+    }
+
+    #[test]
+    fn torque_limit_boundary_sweep() {
+        let l = lim();
+        for wheel in 0..4 {
+            for sign in [1.0, -1.0] {
+                for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                    let mut t = [0.0; 4];
+                    t[wheel] = sign * k * l.max_torque_nm;
+                    // Balance left/right and sum so only the torque limit can bind.
+                    let partner = match wheel {
+                        0 => 2,
+                        1 => 3,
+                        2 => 0,
+                        _ => 1,
+                    };
+                    t[partner] = -t[wheel];
+                    let mut g = Guard::new(GuardLimits {
+                        max_torque_rate_nmps: 1e9,
+                        ..l
+                    });
+                    let r = g.apply(t, 0.0, 50.0, DT);
+                    assert_eq!(r.violations & violation::TORQUE == 0, ok, "w{wheel} k{k}");
+                    assert!(r.torque_nm.iter().all(|x| x.abs() <= l.max_torque_nm));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rate_limit_boundary_sweep() {
+        let l = lim();
+        let step = l.max_torque_rate_nmps * DT;
+        for wheel in 0..4 {
+            for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                let mut g = Guard::new(GuardLimits {
+                    sum_tolerance_nm: 1e9,
+                    ..l
+                });
+                let mut t = [0.0; 4];
+                t[wheel] = k * step;
+                let r = g.apply(t, 0.0, 50.0, DT);
+                assert_eq!(r.violations & violation::RATE == 0, ok, "w{wheel} k{k}");
+                assert!(r.torque_nm[wheel] <= step + 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn sum_tolerance_boundary_sweep() {
+        let l = lim();
+        for driver in [-2000.0, 0.0, 1200.0] {
+            for sign in [1.0, -1.0] {
+                for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                    let per = (driver + sign * k * l.sum_tolerance_nm) / 4.0;
+                    let g0 = settled([driver / 4.0; 4], driver, 20.0);
+                    let mut g = g0.clone();
+                    let r = g.apply([per; 4], driver, 20.0, DT);
+                    assert_eq!(
+                        r.violations & violation::SUM == 0,
+                        ok,
+                        "{driver} {sign} {k}"
+                    );
+                    let s: f64 = r.torque_nm.iter().sum();
+                    assert!((s - driver).abs() <= l.sum_tolerance_nm + 1e-6);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lr_limit_boundary_sweep_over_speed() {
+        let l = lim();
+        for speed in [0.0, 2.0, 5.0, 10.0, 13.0, 20.0, 40.0] {
+            let limit = l.lr_diff_limit_nm(speed);
+            for sign in [1.0, -1.0] {
+                for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                    let d = sign * k * limit / 4.0; // per wheel: L - R = 4 d
+                    let t = [d, -d, d, -d];
+                    let mut g = Guard::new(GuardLimits {
+                        max_torque_rate_nmps: 1e9,
+                        ..l
+                    });
+                    let r = g.apply(t, 0.0, speed, DT);
+                    assert_eq!(r.violations & violation::LR_DIFF == 0, ok, "v{speed} k{k}");
+                    assert!(left_minus_right(&r.torque_nm).abs() <= limit + 1e-6);
+                    let s: f64 = r.torque_nm.iter().sum();
+                    assert!(s.abs() < 1e-6, "the sum is kept");
+                }
+            }
+        }
+        assert_eq!(l.lr_diff_limit_nm(f64::NAN), l.lr_diff_min_nm);
+        assert_eq!(l.lr_diff_limit_nm(1e6), l.lr_diff_max_nm);
+    }
+
+    #[test]
+    fn nonfinite_is_replaced_by_even_split() {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut g = settled([250.0; 4], 1000.0, 20.0);
+            let r = g.apply([bad, 0.0, 0.0, 0.0], 1000.0, 20.0, DT);
+            assert_ne!(r.violations & violation::NONFINITE, 0);
+            assert_eq!(r.torque_nm, [250.0; 4]);
+            let r = g.apply([0.0; 4], bad, bad, bad);
+            assert!(r.torque_nm.iter().all(|x| x.is_finite()));
+            assert_eq!(r.torque_nm, [250.0; 4], "NaN dt allows no change");
+        }
+    }
+
+    #[test]
+    fn driver_step_is_followed_at_the_rate_limit() {
+        let l = lim();
+        let mut g = Guard::new(l);
+        let step = l.max_torque_rate_nmps * DT;
+        let mut prev = [0.0; 4];
+        for n in 1..=20 {
+            let r = g.apply([750.0; 4], 3000.0, 20.0, DT);
+            for (now, before) in r.torque_nm.iter().zip(prev.iter()) {
+                assert!((now - before).abs() <= step + 1e-9);
+            }
+            let want = (step * f64::from(n)).min(750.0);
+            assert!((r.torque_nm[0] - want).abs() < 1e-9, "n {n}");
+            prev = r.torque_nm;
+        }
+    }
+
+    #[test]
+    fn whitelist() {
+        let mut w = TxWhitelist::default();
+        assert!(w.allow(0x100, false, 8));
+        assert!(w.allows(0x100, false, 8));
+        assert!(!w.allows(0x100, false, 7));
+        assert!(!w.allows(0x100, true, 8));
+        assert!(!w.allows(0x101, false, 8));
+        assert!(w.is_ours(0x100, false));
+        for i in 1..TxWhitelist::CAPACITY as u32 {
+            assert!(w.allow(0x200 + i, false, 8));
+        }
+        assert!(!w.allow(0x300, false, 8));
+        assert_eq!(w.entries().len(), TxWhitelist::CAPACITY);
+    }
+}

@@ -1,0 +1,389 @@
+//! Range and plausibility checks on one cycle's decoded inputs.
+//!
+//! Range: every value finite and within a physical bound ([`PlausibilityLimits`]). Cross-checks
+//! between independent sensors, each attributed to the signal group it distrusts:
+//!
+//! * wheel speeds against each other: the spread of the rim speeds (max - min) may not exceed
+//!   `wheel_spread_abs_mps + wheel_spread_rel * mean` (slip in traction and braking, and the
+//!   track-width difference in a turn, stay well inside);
+//! * wheel speeds against motor speeds (in-wheel motors turn with their wheel): the two are
+//!   independent measurements of the same vehicle speed;
+//! * yaw rate against a_y / u: in a steady turn r = a_y / u; the difference is the sideslip
+//!   rate d(beta)/dt, small unless the vehicle spins. Checked above a minimum speed only.
+//! * friction: a valid estimate lies in (0, mu_max].
+//!
+//! The checks are pure functions of the inputs; debouncing over cycles lives in the
+//! supervisor's caller, so one noisy sample does not drop control.
+
+use crate::control::Inputs;
+
+/// Groups of logical inputs, as bits: which input a finding distrusts.
+pub mod group {
+    /// Wheel speeds.
+    pub const WHEEL_SPEED: u32 = 1 << 0;
+    /// Steering-wheel angle and rate.
+    pub const STEER: u32 = 1 << 1;
+    /// Yaw rate.
+    pub const YAW_RATE: u32 = 1 << 2;
+    /// Longitudinal and lateral acceleration.
+    pub const ACCEL: u32 = 1 << 3;
+    /// Driver torque request.
+    pub const DRIVER: u32 = 1 << 4;
+    /// Motor torque reports.
+    pub const MOTOR_TORQUE: u32 = 1 << 5;
+    /// Motor speeds.
+    pub const MOTOR_SPEED: u32 = 1 << 6;
+    /// Friction estimate.
+    pub const FRICTION: u32 = 1 << 7;
+}
+
+/// Limits of the range and cross-checks (see `SafetyParams` for each default's reason).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlausibilityLimits {
+    /// [m] effective wheel radius: wheel speed [rad/s] to rim speed [m/s].
+    pub wheel_radius_m: f64,
+    /// [rad/s] largest |wheel speed| and |motor speed|.
+    pub wheel_speed_max_radps: f64,
+    /// [rad] largest |steering-wheel angle|.
+    pub steer_wheel_max_rad: f64,
+    /// [rad/s] largest |steering-wheel rate|.
+    pub steer_wheel_rate_max_radps: f64,
+    /// [rad/s] largest |yaw rate|.
+    pub yaw_rate_max_radps: f64,
+    /// [m/s2] largest |a_x|, |a_y|.
+    pub accel_max_mps2: f64,
+    /// [Nm] largest |driver torque request|.
+    pub driver_torque_max_nm: f64,
+    /// [Nm] largest |reported motor torque|.
+    pub motor_torque_report_max_nm: f64,
+    /// [-] largest valid friction coefficient.
+    pub mu_max: f64,
+    /// [m/s] wheel rim-speed spread always allowed.
+    pub wheel_spread_abs_mps: f64,
+    /// [-] further spread allowed per unit of mean rim speed.
+    pub wheel_spread_rel: f64,
+    /// [rad/s] allowed |motor speed - wheel speed|.
+    pub motor_wheel_speed_tol_radps: f64,
+    /// [m/s] the yaw cross-check is made above this speed only.
+    pub yaw_check_min_speed_mps: f64,
+    /// [rad/s] allowed |r - a_y / u|.
+    pub yaw_consistency_tol_radps: f64,
+}
+
+/// What the checks found, as [`group`] bits.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Findings {
+    /// Groups with a value out of range or non-finite.
+    pub range: u32,
+    /// Groups distrusted by a failed cross-check (both sides of the check are named).
+    pub implausible: u32,
+}
+
+impl Findings {
+    /// No finding at all.
+    pub fn is_clear(&self) -> bool {
+        self.range == 0 && self.implausible == 0
+    }
+}
+
+fn within(v: f64, max: f64) -> bool {
+    v.is_finite() && v.abs() <= max
+}
+
+/// Range checks: non-finite or out-of-bound values, per group.
+pub fn check_ranges(i: &Inputs, lim: &PlausibilityLimits) -> u32 {
+    let mut bad = 0;
+    if !i
+        .wheel_speed_radps
+        .iter()
+        .all(|&w| within(w, lim.wheel_speed_max_radps))
+    {
+        bad |= group::WHEEL_SPEED;
+    }
+    if !within(i.steer_wheel_rad, lim.steer_wheel_max_rad)
+        || !within(i.steer_wheel_rate_radps, lim.steer_wheel_rate_max_radps)
+    {
+        bad |= group::STEER;
+    }
+    if !within(i.yaw_rate_radps, lim.yaw_rate_max_radps) {
+        bad |= group::YAW_RATE;
+    }
+    if !within(i.ax_mps2, lim.accel_max_mps2) || !within(i.ay_mps2, lim.accel_max_mps2) {
+        bad |= group::ACCEL;
+    }
+    if !within(i.driver_torque_nm, lim.driver_torque_max_nm) {
+        bad |= group::DRIVER;
+    }
+    if !i
+        .motor_torque_nm
+        .iter()
+        .all(|&t| within(t, lim.motor_torque_report_max_nm))
+    {
+        bad |= group::MOTOR_TORQUE;
+    }
+    if !i
+        .motor_speed_radps
+        .iter()
+        .all(|&w| within(w, lim.wheel_speed_max_radps))
+    {
+        bad |= group::MOTOR_SPEED;
+    }
+    if let Some(mu) = i.mu {
+        if !(mu.is_finite() && mu > 0.0 && mu <= lim.mu_max) {
+            bad |= group::FRICTION;
+        }
+    }
+    bad
+}
+
+/// [m/s] the largest rim-speed spread the wheel cross-check allows at mean rim speed `v`.
+pub fn wheel_spread_limit_mps(v_mps: f64, lim: &PlausibilityLimits) -> f64 {
+    lim.wheel_spread_abs_mps + lim.wheel_spread_rel * v_mps.abs()
+}
+
+/// Cross-checks between sensors, on inputs that passed the range checks of the groups they
+/// use (a group already out of range is not cross-checked again).
+pub fn check_consistency(i: &Inputs, lim: &PlausibilityLimits, range_bad: u32) -> u32 {
+    let mut bad = 0;
+    let r = lim.wheel_radius_m;
+    if range_bad & group::WHEEL_SPEED == 0 {
+        let rim = i.wheel_speed_radps.map(|w| w * r);
+        let max = rim.iter().copied().fold(f64::MIN, f64::max);
+        let min = rim.iter().copied().fold(f64::MAX, f64::min);
+        let mean = rim.iter().sum::<f64>() / 4.0;
+        if max - min > wheel_spread_limit_mps(mean, lim) {
+            bad |= group::WHEEL_SPEED;
+        }
+        if range_bad & group::MOTOR_SPEED == 0 {
+            let off = i
+                .motor_speed_radps
+                .iter()
+                .zip(i.wheel_speed_radps.iter())
+                .any(|(m, w)| (m - w).abs() > lim.motor_wheel_speed_tol_radps);
+            if off {
+                bad |= group::WHEEL_SPEED | group::MOTOR_SPEED;
+            }
+        }
+        if range_bad & (group::YAW_RATE | group::ACCEL) == 0 && mean >= lim.yaw_check_min_speed_mps
+        {
+            let r_from_ay = i.ay_mps2 / mean;
+            if (i.yaw_rate_radps - r_from_ay).abs() > lim.yaw_consistency_tol_radps {
+                bad |= group::YAW_RATE | group::ACCEL;
+            }
+        }
+    }
+    bad
+}
+
+/// Both families of checks.
+pub fn check(i: &Inputs, lim: &PlausibilityLimits) -> Findings {
+    let range = check_ranges(i, lim);
+    Findings {
+        range,
+        implausible: check_consistency(i, lim, range),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::safety::SafetyParams;
+
+    fn lim() -> PlausibilityLimits {
+        SafetyParams::default().plausibility_limits(0.35)
+    }
+
+    /// Straight driving at 20 m/s, everything consistent.
+    fn nominal() -> Inputs {
+        let w = 20.0 / 0.35;
+        Inputs {
+            dt_s: 0.005,
+            wheel_speed_radps: [w; 4],
+            motor_speed_radps: [w; 4],
+            mu: Some(0.9),
+            ..Default::default()
+        }
+    }
+
+    /// One scalar field of the inputs, its range limit, and its group.
+    type Field = (
+        &'static str,
+        fn(&mut Inputs, f64),
+        fn(&PlausibilityLimits) -> f64,
+        u32,
+    );
+
+    const FIELDS: [Field; 9] = [
+        (
+            "wheel_speed_fl",
+            |i, v| i.wheel_speed_radps[0] = v,
+            |l| l.wheel_speed_max_radps,
+            group::WHEEL_SPEED,
+        ),
+        (
+            "steer_wheel",
+            |i, v| i.steer_wheel_rad = v,
+            |l| l.steer_wheel_max_rad,
+            group::STEER,
+        ),
+        (
+            "steer_rate",
+            |i, v| i.steer_wheel_rate_radps = v,
+            |l| l.steer_wheel_rate_max_radps,
+            group::STEER,
+        ),
+        (
+            "yaw_rate",
+            |i, v| i.yaw_rate_radps = v,
+            |l| l.yaw_rate_max_radps,
+            group::YAW_RATE,
+        ),
+        (
+            "ax",
+            |i, v| i.ax_mps2 = v,
+            |l| l.accel_max_mps2,
+            group::ACCEL,
+        ),
+        (
+            "ay",
+            |i, v| i.ay_mps2 = v,
+            |l| l.accel_max_mps2,
+            group::ACCEL,
+        ),
+        (
+            "driver",
+            |i, v| i.driver_torque_nm = v,
+            |l| l.driver_torque_max_nm,
+            group::DRIVER,
+        ),
+        (
+            "motor_torque_rr",
+            |i, v| i.motor_torque_nm[3] = v,
+            |l| l.motor_torque_report_max_nm,
+            group::MOTOR_TORQUE,
+        ),
+        (
+            "motor_speed_fr",
+            |i, v| i.motor_speed_radps[1] = v,
+            |l| l.wheel_speed_max_radps,
+            group::MOTOR_SPEED,
+        ),
+    ];
+
+    #[test]
+    fn nominal_is_clear() {
+        assert!(check(&nominal(), &lim()).is_clear());
+    }
+
+    #[test]
+    fn range_boundary_sweep_over_every_limit() {
+        let l = lim();
+        for (name, set, max, grp) in FIELDS {
+            let m = max(&l);
+            for sign in [1.0, -1.0] {
+                let mut inside = nominal();
+                set(&mut inside, sign * m * (1.0 - 1e-9));
+                assert_eq!(check_ranges(&inside, &l) & grp, 0, "{name} just inside");
+                let mut outside = nominal();
+                set(&mut outside, sign * m * (1.0 + 1e-9));
+                assert_eq!(check_ranges(&outside, &l), grp, "{name} just outside");
+            }
+            for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut i = nominal();
+                set(&mut i, v);
+                assert_eq!(check_ranges(&i, &l), grp, "{name} = {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn friction_range() {
+        let l = lim();
+        for (mu, ok) in [
+            (None, true),
+            (Some(1e-9), true),
+            (Some(l.mu_max), true),
+            (Some(0.0), false),
+            (Some(-0.1), false),
+            (Some(l.mu_max + 1e-9), false),
+            (Some(f64::NAN), false),
+        ] {
+            let i = Inputs { mu, ..nominal() };
+            assert_eq!(check_ranges(&i, &l) == 0, ok, "{mu:?}");
+        }
+    }
+
+    #[test]
+    fn wheel_spread_boundary_sweep() {
+        let l = lim();
+        for v in [0.0, 5.0, 20.0, 40.0] {
+            let base = v / l.wheel_radius_m;
+            // Lift FL until the spread is just inside / just outside the limit; the mean moves
+            // with it, so solve spread = abs + rel * (v + spread/4).
+            let spread = (l.wheel_spread_abs_mps + l.wheel_spread_rel * v)
+                / (1.0 - l.wheel_spread_rel / 4.0);
+            for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-6, false)] {
+                let mut i = nominal();
+                i.wheel_speed_radps = [base; 4];
+                i.wheel_speed_radps[0] = base + k * spread / l.wheel_radius_m;
+                i.motor_speed_radps = i.wheel_speed_radps;
+                let bad = check_consistency(&i, &l, 0);
+                assert_eq!(bad & group::WHEEL_SPEED == 0, ok, "v {v} k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn motor_speed_cross_check_sweep() {
+        let l = lim();
+        for (d, ok) in [
+            (l.motor_wheel_speed_tol_radps * (1.0 - 1e-9), true),
+            (l.motor_wheel_speed_tol_radps * (1.0 + 1e-9), false),
+        ] {
+            for sign in [1.0, -1.0] {
+                let mut i = nominal();
+                i.motor_speed_radps[2] += sign * d;
+                let bad = check_consistency(&i, &l, 0);
+                assert_eq!(bad & group::MOTOR_SPEED == 0, ok, "d {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn yaw_rate_cross_check_sweep() {
+        let l = lim();
+        let u = 20.0;
+        for ay in [-6.0, 0.0, 4.0] {
+            for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-6, false)] {
+                for sign in [1.0, -1.0] {
+                    let mut i = nominal();
+                    i.ay_mps2 = ay;
+                    i.yaw_rate_radps = ay / u + sign * k * l.yaw_consistency_tol_radps;
+                    let bad = check_consistency(&i, &l, 0);
+                    assert_eq!(bad & group::YAW_RATE == 0, ok, "ay {ay} k {k} sign {sign}");
+                }
+            }
+        }
+        // Below the minimum speed the check is not made.
+        let mut slow = nominal();
+        let w = (l.yaw_check_min_speed_mps * 0.99) / l.wheel_radius_m;
+        slow.wheel_speed_radps = [w; 4];
+        slow.motor_speed_radps = [w; 4];
+        slow.yaw_rate_radps = 1.0;
+        assert_eq!(check_consistency(&slow, &l, 0), 0);
+    }
+
+    #[test]
+    fn steady_turn_is_plausible() {
+        // 20 m/s on a 50 m radius: r = 0.4 rad/s, ay = 8 m/s2; inner and outer wheels differ
+        // by r * track = 0.64 m/s.
+        let l = lim();
+        let mut i = nominal();
+        i.yaw_rate_radps = 0.4;
+        i.ay_mps2 = 8.0;
+        let (inner, outer) = (19.68 / 0.35, 20.32 / 0.35);
+        i.wheel_speed_radps = [inner, outer, inner, outer];
+        i.motor_speed_radps = i.wheel_speed_radps;
+        assert!(check(&i, &l).is_clear());
+    }
+}
