@@ -8,7 +8,7 @@
 //! * [`plausibility`]: range checks per signal group and cross-checks between sensors (wheel
 //!   speeds against each other and against motor speeds, yaw rate against a_y / u, friction).
 //! * [`state`]: the supervisor state machine INIT / ACTIVE / DEGRADED / FAULT, the ramped
-//!   fade of the torque correction, brake yield, recovery after a run of good cycles.
+//!   fade of the torque correction, recovery after a run of good cycles, the FAULT latch.
 //! * [`guard`]: the output guard, independent of the controller's own limits: per-motor torque
 //!   and rate, |sum - driver request|, left/right difference as a function of speed, and the TX
 //!   whitelist.
@@ -30,60 +30,6 @@ pub use guard::{Guard, GuardLimits, TxWhitelist};
 pub use plausibility::{Findings, PlausibilityLimits};
 pub use rx::{FrameCheck, RxCheck, RxExpect, RxLimits, RxReject};
 pub use state::{State, Supervisor, SupervisorInput};
-
-/// Bits of `TVGW_STATUS.FAULTS`. A bit is set while its condition holds in the cycle the
-/// status frame reports.
-pub mod faults {
-    /// Wheel-speed input invalid (stale, bad E2E, counter score, length or out of range).
-    pub const WHEEL_SPEEDS: u32 = 1 << 0;
-    /// Steering input invalid.
-    pub const STEERING: u32 = 1 << 1;
-    /// IMU input (yaw rate, lateral and longitudinal acceleration) invalid.
-    pub const IMU: u32 = 1 << 2;
-    /// Driver demand (torque request, brake) invalid.
-    pub const DRIVER_DEMAND: u32 = 1 << 3;
-    /// At least one motor status message invalid.
-    pub const MOTOR_STATUS: u32 = 1 << 4;
-    /// Road friction invalid or outside (0, mu_max]: the configured default is used.
-    pub const ROAD_FRICTION: u32 = 1 << 5;
-    /// A cross-check between sensors failed (wheel speeds, motor speeds, yaw rate vs a_y/u).
-    pub const IMPLAUSIBLE: u32 = 1 << 6;
-    /// An inverter reports a fault.
-    pub const MOTOR_FAULT: u32 = 1 << 7;
-    /// Another node sent on one of our transmit IDs (latched until restart).
-    pub const TX_CONFLICT: u32 = 1 << 8;
-    /// The output guard changed the torque requests this cycle.
-    pub const GUARD: u32 = 1 << 9;
-    /// The controller produced a non-finite value; the guard replaced it.
-    pub const CONTROLLER: u32 = 1 << 10;
-    /// The driver brakes: the torque correction yields.
-    pub const BRAKE: u32 = 1 << 11;
-    /// A controlled stop is in progress.
-    pub const SHUTDOWN: u32 = 1 << 12;
-
-    /// Inputs without which yaw control is off (DEGRADED).
-    pub const NEEDED: u32 =
-        WHEEL_SPEEDS | STEERING | IMU | DRIVER_DEMAND | MOTOR_STATUS | IMPLAUSIBLE;
-    /// Conditions under which our own outputs cannot be trusted (FAULT).
-    pub const FATAL: u32 = MOTOR_FAULT | TX_CONFLICT;
-
-    /// (bit, name) for logs and documentation.
-    pub const NAMES: [(u32, &str); 13] = [
-        (WHEEL_SPEEDS, "WHEEL_SPEEDS"),
-        (STEERING, "STEERING"),
-        (IMU, "IMU"),
-        (DRIVER_DEMAND, "DRIVER_DEMAND"),
-        (MOTOR_STATUS, "MOTOR_STATUS"),
-        (ROAD_FRICTION, "ROAD_FRICTION"),
-        (IMPLAUSIBLE, "IMPLAUSIBLE"),
-        (MOTOR_FAULT, "MOTOR_FAULT"),
-        (TX_CONFLICT, "TX_CONFLICT"),
-        (GUARD, "GUARD"),
-        (CONTROLLER, "CONTROLLER"),
-        (BRAKE, "BRAKE"),
-        (SHUTDOWN, "SHUTDOWN"),
-    ];
-}
 
 /// Limits and thresholds of the supervisor (`[safety]`). Defaults suit the paper's SUV with
 /// 1000 Nm in-wheel motors and a 5 ms control cycle; each says why.
@@ -361,16 +307,5 @@ mod tests {
             let e = p.validate().unwrap_err();
             assert_eq!(e.field, field, "{e}");
         }
-    }
-
-    #[test]
-    fn fault_names_are_distinct_bits() {
-        let mut all = 0;
-        for (bit, _) in faults::NAMES {
-            assert_eq!(bit.count_ones(), 1);
-            assert_eq!(all & bit, 0);
-            all |= bit;
-        }
-        assert_eq!(faults::NEEDED & faults::FATAL, 0);
     }
 }

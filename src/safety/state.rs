@@ -1,22 +1,21 @@
 //! The supervisor state machine and the fade of the torque correction.
 //!
-//! States (reported in `TVGW_STATUS.STATE`):
+//! States (reported in `TVGW_STATUS.STATE`, values of `can::status::STATE_*`):
 //!
 //! | state | meaning | torque requests |
 //! |---|---|---|
 //! | INIT | waiting for every needed input to be valid | driver's even split |
-//! | ACTIVE | yaw control on | even split + correction (weight fades to 1) |
-//! | DEGRADED | a needed input invalid: yaw control off | even split (correction fades to 0) |
-//! | FAULT | our own outputs cannot be trusted (motor fault, another node on our TX IDs) | ramp to 0 Nm |
+//! | ACTIVE | yaw control on | even split + correction (its weight fades to 1) |
+//! | DEGRADED | a needed input invalid or implausible, or the driver brakes: yaw control off | even split (the correction fades to 0) |
+//! | FAULT | our outputs cannot be trusted (a motor fault, another node on our TX IDs); latched until restart | ramp to 0 Nm |
 //!
-//! Transitions happen in the cycle the condition is seen (reaction time: the same cycle), but
-//! the torque correction never steps: its weight moves by at most `dt / correction_fade_s` per
-//! cycle. DEGRADED returns to ACTIVE only after `recovery_cycles` consecutive good cycles
-//! (on top of each message's own run of good frames); a motor fault clears the same way; a TX
-//! conflict latches until restart (as opendbc's relay-malfunction check). A pressed brake, and a
-//! requested shutdown, fade the correction out without changing the state.
-
-use super::faults;
+//! Transitions happen in the cycle the condition is seen (reaction: the same cycle), but the
+//! torque correction never steps: its weight moves by at most `dt / correction_fade_s` per
+//! cycle. DEGRADED returns to ACTIVE only after `recovery_cycles` consecutive good cycles, on
+//! top of each message's own run of good frames. FAULT latches, as opendbc's relay-malfunction
+//! check does: once another node has sent on our identifiers, or an inverter has said it cannot
+//! follow, nothing short of a restart makes our outputs trustworthy again. A requested
+//! shutdown fades the correction out without changing the state.
 
 /// Supervisor state, with the values sent in `TVGW_STATUS.STATE`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -66,10 +65,10 @@ impl State {
 pub struct SupervisorInput {
     /// [s] time since the previous cycle.
     pub dt_s: f64,
-    /// `faults::*` bits that hold this cycle.
-    pub faults: u32,
-    /// The driver brakes (valid driver-demand input only).
-    pub brake: bool,
+    /// A needed input is invalid or implausible, or the driver brakes.
+    pub degrade: bool,
+    /// Our outputs cannot be trusted (motor fault, TX conflict).
+    pub fatal: bool,
     /// A controlled stop was requested.
     pub shutdown: bool,
 }
@@ -80,7 +79,6 @@ pub struct Supervisor {
     state: State,
     good_cycles: u32,
     weight: f64,
-    latched: u32,
     recovery_cycles: u32,
     fade_s: f64,
 }
@@ -95,7 +93,6 @@ impl Supervisor {
             state: State::Init,
             good_cycles: 0,
             weight: 0.0,
-            latched: 0,
             recovery_cycles,
             fade_s,
         }
@@ -103,28 +100,23 @@ impl Supervisor {
 
     /// One cycle: the new state. The weight moves toward its target by at most one fade step.
     pub fn step(&mut self, input: &SupervisorInput) -> State {
-        self.latched |= input.faults & faults::TX_CONFLICT;
-        let all = input.faults | self.latched;
-        let fatal = all & faults::FATAL != 0;
-        let needed_ok = all & faults::NEEDED == 0;
-        if fatal || !needed_ok {
+        if input.fatal || input.degrade {
             self.good_cycles = 0;
         } else {
             self.good_cycles = self.good_cycles.saturating_add(1);
         }
         let recovered = self.good_cycles >= self.recovery_cycles;
         self.state = match self.state {
-            _ if fatal => State::Fault,
-            State::Init if needed_ok => State::Active,
+            State::Fault => State::Fault,
+            _ if input.fatal => State::Fault,
+            State::Init if !input.degrade => State::Active,
             State::Init => State::Init,
-            State::Active if needed_ok => State::Active,
+            State::Active if !input.degrade => State::Active,
             State::Active => State::Degraded,
-            State::Degraded | State::Fault if recovered => State::Active,
+            State::Degraded if recovered => State::Active,
             State::Degraded => State::Degraded,
-            State::Fault if needed_ok => State::Fault,
-            State::Fault => State::Degraded,
         };
-        let target = if self.state == State::Active && !input.brake && !input.shutdown {
+        let target = if self.state == State::Active && !input.shutdown {
             1.0
         } else {
             0.0
@@ -150,11 +142,6 @@ impl Supervisor {
         self.weight
     }
 
-    /// Latched fault bits (TX conflict), reported in every later status frame.
-    pub fn latched(&self) -> u32 {
-        self.latched
-    }
-
     /// [-] consecutive good cycles so far.
     pub fn good_cycles(&self) -> u32 {
         self.good_cycles
@@ -167,13 +154,21 @@ mod tests {
 
     const DT: f64 = 0.005;
 
-    fn run(sup: &mut Supervisor, faults: u32, n: u32) -> State {
+    #[derive(Clone, Copy)]
+    enum In {
+        Good,
+        Degrade,
+        Fatal,
+    }
+
+    fn run(sup: &mut Supervisor, what: In, n: u32) -> State {
         let mut s = sup.state();
         for _ in 0..n {
             s = sup.step(&SupervisorInput {
                 dt_s: DT,
-                faults,
-                ..Default::default()
+                degrade: matches!(what, In::Degrade),
+                fatal: matches!(what, In::Fatal),
+                shutdown: false,
             });
         }
         s
@@ -182,40 +177,35 @@ mod tests {
     #[test]
     fn init_waits_then_active_in_one_cycle() {
         let mut sup = Supervisor::new(20, 0.2);
-        assert_eq!(run(&mut sup, faults::IMU, 100), State::Init);
-        assert_eq!(run(&mut sup, 0, 1), State::Active);
+        assert_eq!(run(&mut sup, In::Degrade, 100), State::Init);
+        assert_eq!(run(&mut sup, In::Good, 1), State::Active);
     }
 
     #[test]
-    fn each_needed_input_degrades_in_the_same_cycle() {
-        for (bit, name) in faults::NAMES {
-            let mut sup = Supervisor::new(20, 0.2);
-            run(&mut sup, 0, 10);
-            let s = run(&mut sup, bit, 1);
-            let want = if bit & faults::FATAL != 0 {
-                State::Fault
-            } else if bit & faults::NEEDED != 0 {
-                State::Degraded
-            } else {
-                State::Active
-            };
-            assert_eq!(s, want, "{name}");
-        }
+    fn reaction_is_in_the_same_cycle() {
+        let mut sup = Supervisor::new(20, 0.2);
+        run(&mut sup, In::Good, 10);
+        assert_eq!(run(&mut sup.clone(), In::Degrade, 1), State::Degraded);
+        assert_eq!(run(&mut sup, In::Fatal, 1), State::Fault);
     }
 
     #[test]
     fn recovery_cycles_boundary_sweep() {
         for n in [1u32, 5, 20, 50] {
             let mut sup = Supervisor::new(n, 0.2);
-            run(&mut sup, 0, 3);
-            run(&mut sup, faults::WHEEL_SPEEDS, 3);
-            assert_eq!(run(&mut sup, 0, n - 1), State::Degraded, "n {n} just short");
-            assert_eq!(run(&mut sup, 0, 1), State::Active, "n {n} reached");
+            run(&mut sup, In::Good, 3);
+            run(&mut sup, In::Degrade, 3);
+            assert_eq!(
+                run(&mut sup, In::Good, n - 1),
+                State::Degraded,
+                "n {n} just short"
+            );
+            assert_eq!(run(&mut sup, In::Good, 1), State::Active, "n {n} reached");
             // A bad cycle within the run restarts it.
-            run(&mut sup, faults::IMU, 1);
-            run(&mut sup, 0, n - 1);
-            run(&mut sup, faults::IMU, 1);
-            assert_eq!(run(&mut sup, 0, n - 1), State::Degraded);
+            run(&mut sup, In::Degrade, 1);
+            run(&mut sup, In::Good, n - 1);
+            run(&mut sup, In::Degrade, 1);
+            assert_eq!(run(&mut sup, In::Good, n - 1), State::Degraded);
         }
     }
 
@@ -225,15 +215,15 @@ mod tests {
             let mut sup = Supervisor::new(20, fade);
             let cycles = (fade / DT).round() as u32;
             let mut prev = sup.correction_weight();
-            let mut script = vec![(0u32, cycles + 5), (faults::IMU, cycles / 2), (0, 5)];
-            script.push((faults::MOTOR_FAULT, cycles + 5));
-            for (f, n) in script {
+            let script = [
+                (In::Good, cycles + 5),
+                (In::Degrade, cycles / 2),
+                (In::Good, 25),
+                (In::Fatal, cycles + 5),
+            ];
+            for (what, n) in script {
                 for _ in 0..n {
-                    sup.step(&SupervisorInput {
-                        dt_s: DT,
-                        faults: f,
-                        ..Default::default()
-                    });
+                    run(&mut sup, what, 1);
                     let w = sup.correction_weight();
                     assert!((w - prev).abs() <= DT / fade + 1e-12, "fade {fade}");
                     assert!((0.0..=1.0).contains(&w));
@@ -242,11 +232,11 @@ mod tests {
             }
             assert_eq!(sup.correction_weight(), 0.0);
         }
-        // Full fade in takes exactly fade / dt cycles.
+        // A full fade in takes exactly fade / dt cycles.
         let mut sup = Supervisor::new(20, 0.2);
-        run(&mut sup, 0, 39);
+        run(&mut sup, In::Good, 39);
         assert!(sup.correction_weight() < 1.0);
-        run(&mut sup, 0, 1);
+        run(&mut sup, In::Good, 1);
         assert!((sup.correction_weight() - 1.0).abs() < 1e-9);
     }
 
@@ -263,41 +253,30 @@ mod tests {
     }
 
     #[test]
-    fn brake_and_shutdown_yield_without_leaving_active() {
+    fn shutdown_fades_out_without_leaving_active() {
         let mut sup = Supervisor::new(20, 0.2);
-        run(&mut sup, 0, 60);
+        run(&mut sup, In::Good, 60);
         assert_eq!(sup.correction_weight(), 1.0);
-        for (brake, shutdown) in [(true, false), (false, true)] {
-            let mut s = sup.clone();
-            for _ in 0..40 {
-                s.step(&SupervisorInput {
-                    dt_s: DT,
-                    faults: 0,
-                    brake,
-                    shutdown,
-                });
-            }
-            assert_eq!(s.state(), State::Active);
-            assert!(s.correction_weight().abs() < 1e-9);
+        for _ in 0..40 {
+            sup.step(&SupervisorInput {
+                dt_s: DT,
+                shutdown: true,
+                ..Default::default()
+            });
         }
+        assert_eq!(sup.state(), State::Active);
+        assert!(sup.correction_weight().abs() < 1e-9);
     }
 
     #[test]
-    fn tx_conflict_latches_motor_fault_recovers() {
-        let mut sup = Supervisor::new(20, 0.2);
-        run(&mut sup, 0, 5);
-        assert_eq!(run(&mut sup, faults::TX_CONFLICT, 1), State::Fault);
-        assert_eq!(run(&mut sup, 0, 1000), State::Fault);
-        assert_ne!(sup.latched() & faults::TX_CONFLICT, 0);
-
-        let mut sup = Supervisor::new(20, 0.2);
-        run(&mut sup, 0, 5);
-        assert_eq!(run(&mut sup, faults::MOTOR_FAULT, 3), State::Fault);
-        assert_eq!(run(&mut sup, 0, 19), State::Fault);
-        assert_eq!(run(&mut sup, 0, 1), State::Active);
-        // Cleared motor fault but an invalid input: DEGRADED.
-        run(&mut sup, faults::MOTOR_FAULT, 1);
-        assert_eq!(run(&mut sup, faults::IMU, 1), State::Degraded);
+    fn fault_latches() {
+        for from in [In::Good, In::Degrade] {
+            let mut sup = Supervisor::new(20, 0.2);
+            run(&mut sup, from, 5);
+            assert_eq!(run(&mut sup, In::Fatal, 1), State::Fault);
+            assert_eq!(run(&mut sup, In::Good, 1000), State::Fault);
+            assert_eq!(sup.correction_weight(), 0.0);
+        }
     }
 
     #[test]
