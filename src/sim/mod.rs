@@ -1,5 +1,7 @@
 //! The simulated vehicle: plant, tires, motors, sensors, driver models, scenarios, traces.
 
+pub mod faults;
+
 use serde::{Deserialize, Serialize};
 
 /// Plant-only parameters (tires, resistances, sensor noise).

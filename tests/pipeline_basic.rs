@@ -1,0 +1,214 @@
+//! `pipeline::Gateway` driven with frames built by the codec: start-up, steady operation,
+//! the frames it sends, shutdown, and refusal of unusable networks.
+
+mod pipeline_support;
+
+use pipeline_support::{Rig, CYCLE_PHASE_US};
+use tvgw::can::map::SignalMap;
+use tvgw::can::{status, CanFrame, Network};
+use tvgw::config::Config;
+use tvgw::control::Mode;
+use tvgw::pipeline::{Gateway, PipelineError, TxFrames};
+use tvgw::safety::State;
+
+#[test]
+fn starts_in_init_and_goes_active_after_a_run_of_good_frames() {
+    let mut rig = Rig::new(&[]);
+    rig.run_until(1.0);
+    let first = &rig.cycles[0];
+    assert_eq!(first.report.state, State::Init);
+    assert_ne!(first.faults & status::FAULT_INPUT_STALE, 0);
+    // MOTOR_STATUS (20 ms) is the slowest needed message: five good frames at 0, 20, .. 80 ms
+    // (the first at 20 ms, as the rig sends on multiples of the period).
+    let n = rig.cycles_until(0.0, State::Active).expect("goes active");
+    let t_active = rig.cycles[n - 1].t_s;
+    assert!(
+        (0.095..=0.110).contains(&t_active),
+        "ACTIVE at {t_active} s"
+    );
+    assert_eq!(rig.last().report.state, State::Active);
+    assert_eq!(rig.last().faults, 0, "no fault bit in steady driving");
+    rig.assert_limits();
+    // The correction fades in over correction_fade_s, never steps.
+    let fade = rig.cfg.safety.correction_fade_s;
+    let mut prev = 0.0;
+    for c in &rig.cycles {
+        let w = c.report.correction_weight;
+        assert!(w - prev <= 0.005 / fade + 1e-9);
+        prev = w;
+    }
+    assert_eq!(prev, 1.0);
+}
+
+#[test]
+fn torque_sum_follows_the_driver_and_frames_are_well_formed() {
+    let mut rig = Rig::new(&[]);
+    rig.run_until(2.0);
+    let tol = rig.cfg.safety.sum_tolerance_nm;
+    for c in rig.cycles.iter().filter(|c| c.t_s > 0.5) {
+        let sum: f64 = c.torque_nm.iter().sum();
+        assert!(
+            (sum - rig.truth.driver_nm).abs() <= tol + 0.5,
+            "t {} sum {sum}",
+            c.t_s
+        );
+    }
+    // Frame order: the four torque requests, then the status.
+    let net = Network::embedded();
+    let names: Vec<&str> = rig
+        .last()
+        .frames
+        .as_slice()
+        .iter()
+        .map(|f| {
+            net.messages[net.message_index(f.raw_id(), false).unwrap()]
+                .name
+                .as_str()
+        })
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "MOTOR_TORQUE_REQ_FL",
+            "MOTOR_TORQUE_REQ_FR",
+            "MOTOR_TORQUE_REQ_RL",
+            "MOTOR_TORQUE_REQ_RR",
+            "TVGW_STATUS"
+        ]
+    );
+    let c = rig.gw.counters();
+    assert_eq!(c.totals().problems(), 0, "{c:?}");
+    assert_eq!(c.cycles as usize, rig.cycles.len());
+    assert!(c.message("IMU").unwrap().accepted >= 390);
+}
+
+#[test]
+fn brake_yields_and_recovers() {
+    let mut rig = Rig::new(&[]);
+    rig.run_until(1.0);
+    assert_eq!(rig.last().report.state, State::Active);
+    rig.truth.brake = true;
+    rig.run_until(1.5);
+    // DRIVER_DEMAND comes every 10 ms (the next at 1.010 s): the press is seen in the first
+    // cycle after that frame, the third after the press at worst.
+    let n = rig.cycles_until(1.0, State::Degraded).unwrap();
+    assert!(n <= 3, "brake seen after {n} cycles");
+    assert_ne!(rig.last().faults & status::FAULT_BRAKE, 0);
+    assert_eq!(rig.last().report.correction_weight, 0.0);
+    rig.truth.brake = false;
+    rig.run_until(2.0);
+    let back = rig.cycles_until(1.5, State::Active).unwrap();
+    let need = rig.cfg.safety.recovery_cycles as usize;
+    assert!(
+        (need..=need + 2).contains(&back),
+        "ACTIVE again after {back} cycles"
+    );
+    rig.assert_limits();
+}
+
+#[test]
+fn shutdown_fades_out_then_sends_the_even_split() {
+    let mut rig = Rig::new(&[]);
+    rig.run_until(1.0);
+    rig.gw.request_shutdown();
+    let t0 = rig.now_s();
+    let mut done_at = None;
+    while done_at.is_none() && rig.now_s() < t0 + 1.0 {
+        rig.run_until(rig.now_s() + 0.005);
+        if rig.gw.shutdown_complete() {
+            done_at = Some(rig.now_s() - t0);
+        }
+    }
+    let t = done_at.expect("shutdown completes");
+    let fade = rig.cfg.safety.correction_fade_s;
+    assert!(t <= fade + 0.02, "complete after {t} s");
+    let even = rig.truth.driver_nm / 4.0;
+    for x in rig.last().torque_nm {
+        assert!((x - even).abs() <= 1.0, "{x}");
+    }
+    assert_ne!(rig.last().faults & status::FAULT_ALL, u32::MAX);
+    rig.assert_limits();
+}
+
+#[test]
+fn same_frames_same_output() {
+    let mut a = Rig::new(&[]);
+    let mut b = Rig::new(&[]);
+    a.run_until(1.0);
+    b.run_until(1.0);
+    for (x, y) in a.cycles.iter().zip(b.cycles.iter()) {
+        assert_eq!(x.frames, y.frames);
+    }
+}
+
+#[test]
+fn cycle_with_nothing_received_is_safe() {
+    let cfg = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let mut gw = Gateway::new(&cfg, net, map, Mode::Mpc).unwrap();
+    let mut out = TxFrames::default();
+    for k in 0..100 {
+        let r = gw.cycle(f64::from(k) * 0.005, 0, &mut out);
+        assert_eq!(r.state, State::Init);
+        assert_eq!(out.len, 5);
+        assert_eq!(r.outputs.torque_nm, [0.0; 4]);
+    }
+    // Non-finite times and garbage frames change nothing dangerous.
+    let junk = CanFrame::new(0x7FF, false, &[0xFF; 8]).unwrap();
+    gw.on_frame(f64::NAN, &junk);
+    let r = gw.cycle(f64::NAN, u32::MAX, &mut out);
+    assert!(r.outputs.torque_nm.iter().all(|t| t.is_finite()));
+    assert_ne!(r.faults & status::FAULT_DEADLINE, 0);
+    let _ = CYCLE_PHASE_US;
+}
+
+#[test]
+fn refuses_unprotected_messages_and_inputs_on_own_ids() {
+    let cfg = Config::embedded();
+    // IMU without its CHECKSUM.
+    let text = tvgw::can::dbc::EMBEDDED_DBC.replace(
+        " SG_ CHECKSUM : 63|8@0+ (1,0) [0|255] \"\" TVGW\n\nBO_ 192",
+        "\nBO_ 192",
+    );
+    assert_ne!(text, tvgw::can::dbc::EMBEDDED_DBC, "edit applied");
+    let net = Network::parse(&text, "test.dbc").unwrap();
+    let map = SignalMap::embedded(&net).unwrap();
+    match Gateway::new(&cfg, net, map, Mode::Mpc) {
+        Err(e @ PipelineError::NotProtected { .. }) => {
+            let s = e.to_string();
+            assert!(s.contains("test.dbc") && s.contains("IMU"), "{s}");
+        }
+        Err(e) => panic!("wrong error {e}"),
+        Ok(_) => panic!("accepted an unprotected input message"),
+    }
+    // An input bound to one of our own torque request messages.
+    let net = Network::embedded();
+    let map_text = tvgw::can::map::EMBEDDED_MAP.replace(
+        "yaw_rate = { message = \"IMU\", signal = \"YAW_RATE\" }",
+        "yaw_rate = { message = \"MOTOR_TORQUE_REQ_FL\", signal = \"TORQUE_REQUEST\", scale = 1.0 }",
+    );
+    let map = SignalMap::parse(&map_text, "test.map.toml", &net);
+    if let Ok(map) = map {
+        match Gateway::new(&cfg, net, map, Mode::Mpc) {
+            Err(e @ PipelineError::InputOnOwnMessage { .. }) => {
+                assert!(e.to_string().contains("yaw_rate"), "{e}");
+            }
+            Err(e) => panic!("wrong error {e}"),
+            Ok(_) => panic!("accepted an input on our own message"),
+        }
+    }
+}
+
+#[test]
+fn subscriptions_cover_inputs_and_own_ids() {
+    let cfg = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let gw = Gateway::new(&cfg, net.clone(), map, Mode::Mpc).unwrap();
+    let subs = gw.subscriptions();
+    for m in &net.messages {
+        assert!(subs.contains(&(m.id, m.extended)), "{}", m.name);
+    }
+    assert_eq!(gw.tx_whitelist().entries().len(), 5);
+}
