@@ -217,6 +217,8 @@ pub struct Gateway {
     last_cycle_s: Option<f64>,
     implausible_run: u32,
     tx_conflict: bool,
+    /// `FAULT_MOTOR` / `FAULT_TX_SPOOF` once seen: latched with the FAULT state.
+    fatal_bits: u32,
     shutdown: bool,
     /// [Nm] the controller's last correction over the even split, per wheel.
     correction: [f64; 4],
@@ -379,6 +381,7 @@ impl Gateway {
             last_cycle_s: None,
             implausible_run: 0,
             tx_conflict: false,
+            fatal_bits: 0,
             shutdown: false,
             correction: [0.0; 4],
             ctrl_out: Outputs::default(),
@@ -589,6 +592,9 @@ impl Gateway {
         if self.tx_conflict {
             wire |= status::FAULT_TX_SPOOF;
         }
+        // The cause of a FAULT stays reported as long as the FAULT (until restart).
+        self.fatal_bits |= wire & (status::FAULT_MOTOR | status::FAULT_TX_SPOOF);
+        wire |= self.fatal_bits;
         if f64::from(last_cycle_us) > self.period_s * 1e6 {
             wire |= status::FAULT_DEADLINE;
         }

@@ -10,11 +10,14 @@
 //! Counter rule (after opendbc's `wrong_counters`): the expected counter is
 //! `(last + 1) mod modulus`. An unexpected counter raises a score by one, an expected one
 //! lowers it by one; at `counter_score_max` the message is invalid. One lost frame (a jump of
-//! two) is therefore tolerated. A repeated counter is never a lost frame, it is a frozen or
-//! replaying sender: the frame is rejected (its data is not fresh) and scores as wrong.
+//! two) is therefore tolerated, and so are occasional losses; frequent ones are not. A
+//! repeated counter is never a lost frame, it is a frozen or replaying sender: the frame is
+//! refused (its data is not fresh), scores as wrong, and the message loses trust at once, as
+//! after a bad CRC.
 //!
 //! Trust: a message is valid when it has had `recovery_frames` good frames in a row since its
-//! last fault (a bad length or CRC, the counter score reaching its maximum, or staleness), its
+//! last fault (a bad length or CRC, a repeated counter, the counter score reaching its
+//! maximum, or staleness), its
 //! counter score is below the maximum, and its last accepted frame is no older than
 //! `stale_after_periods` cycle times.
 
@@ -133,8 +136,7 @@ impl RxCheck {
                 match self.last_counter {
                     Some(last) if !fresh_sequence && c == last => {
                         self.raise_score(lim);
-                        self.good_run = 0;
-                        return Err(RxReject::RepeatedCounter);
+                        return Err(self.lose_trust(RxReject::RepeatedCounter));
                     }
                     Some(last)
                         if !fresh_sequence
@@ -304,13 +306,14 @@ mod tests {
         rx.tick(t, &LIM);
         assert!(rx.is_valid(&LIM), "one jump keeps the message valid");
         t += 0.01;
-        // Frozen at 11: each repeat is refused and scores.
+        // Frozen at 11: each repeat is refused, scores, and the first already drops trust.
         for i in 1..=5u8 {
             assert_eq!(
                 rx.on_frame(t, FrameCheck::Ok { counter: Some(11) }, &LIM),
                 Err(RxReject::RepeatedCounter)
             );
             assert_eq!(rx.counter_score(), (1 + i).min(5));
+            assert!(!rx.is_valid(&LIM));
             t += 0.01;
         }
         assert!(!rx.is_valid(&LIM));
