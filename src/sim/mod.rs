@@ -21,10 +21,10 @@ pub mod motor;
 pub mod noise;
 pub mod plant;
 // pub mod plot;
-// pub mod scenario;
+pub mod scenario;
 pub mod sensors;
 pub mod tire;
-// pub mod trace;
+pub mod trace;
 
 pub use plant::Plant;
 pub use tire::TireParams;

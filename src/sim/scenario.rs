@@ -1,0 +1,373 @@
+//! Scenarios: the paper's maneuvers and user-supplied steering profiles and paths.
+//!
+//! * `step-steer`: paper Table 3. 80 km/h, mu 0.9, no pedal, a 45 deg steering-wheel step at
+//!   t = 1.0 s. A hand wheel cannot jump: the step is a ramp of 0.1 s (450 deg/s, inside the
+//!   200-500 deg/s of ISO 7401 step inputs).
+//! * `dlc`: paper Table 5. 95 km/h entry, mu 0.75, no pedal, the preview driver (1.5 s)
+//!   following the centre line of an ISO 3888-2 double lane change whose gate widths come from
+//!   the vehicle's body width. The gates begin 50 m after the start.
+//! * `profile`: open-loop steering from a `t_s,steer_wheel_deg` CSV.
+//! * `path`: the preview driver following an `x_m,y_m` CSV path (start at the origin, +x).
+
+use super::driver::{Path, PreviewDriver, PreviewSettings, SteerProfile};
+use super::plant::Truth;
+use super::sensors::DriverControls;
+use super::SimError;
+use crate::vehicle::VehicleParams;
+
+/// Which scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScenarioName {
+    /// Paper Table 3: 80 km/h, mu 0.9, 45 deg steering-wheel step at 1.0 s.
+    StepSteer,
+    /// Paper Table 5: 95 km/h, mu 0.75, ISO 3888-2 double lane change, 1.5 s preview driver.
+    Dlc,
+    /// Open-loop steering from `--steer-profile FILE`.
+    Profile,
+    /// The preview driver follows `--path FILE`.
+    Path,
+}
+
+impl ScenarioName {
+    /// The name as typed on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ScenarioName::StepSteer => "step-steer",
+            ScenarioName::Dlc => "dlc",
+            ScenarioName::Profile => "profile",
+            ScenarioName::Path => "path",
+        }
+    }
+}
+
+/// What the user may override (design.md section 2). `None`: the scenario's value.
+#[derive(Clone, Debug, Default)]
+pub struct ScenarioOptions {
+    /// [km/h] initial speed.
+    pub speed_kph: Option<f64>,
+    /// [-] road friction.
+    pub mu: Option<f64>,
+    /// [s] simulated time.
+    pub duration_s: Option<f64>,
+    /// [s] preview window of the path-following driver.
+    pub preview_s: Option<f64>,
+    /// The steering profile (`profile`).
+    pub steer_profile: Option<SteerProfile>,
+    /// The path (`path`).
+    pub path: Option<Path>,
+}
+
+/// One rectangular gate of a lane-change course: every wheel must stay inside it while the
+/// vehicle is between `x0_m` and `x1_m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gate {
+    /// [m] start of the section along x.
+    pub x0_m: f64,
+    /// [m] end of the section along x.
+    pub x1_m: f64,
+    /// [m] right boundary (cone line), y.
+    pub y_right_m: f64,
+    /// [m] left boundary (cone line), y.
+    pub y_left_m: f64,
+}
+
+/// A course of gates (the cones).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Course {
+    /// The gated sections, in driving order.
+    pub gates: Vec<Gate>,
+}
+
+impl Course {
+    /// ISO 3888-2 (severe lane change, obstacle avoidance) for a vehicle of width `b` [m],
+    /// beginning at `x_entry` [m], section 1 centred on y = 0:
+    /// 1: 12 m long, 1.1 b + 0.25 wide; 2: 13.5 m open; 3: 11 m long, b + 1 wide, its right
+    /// boundary 1 m left of section 1's left boundary; 4: 12.5 m open; 5: 12 m long,
+    /// 1.3 b + 0.25 wide (at least 3 m), on section 1's centre line.
+    pub fn iso3888_2(b: f64, x_entry: f64) -> Course {
+        let w1 = 1.1 * b + 0.25;
+        let w3 = b + 1.0;
+        let w5 = (1.3 * b + 0.25).max(3.0);
+        let y3_right = w1 / 2.0 + 1.0;
+        let x = [0.0, 12.0, 25.5, 36.5, 49.0, 61.0].map(|d| x_entry + d);
+        Course {
+            gates: vec![
+                Gate {
+                    x0_m: x[0],
+                    x1_m: x[1],
+                    y_right_m: -w1 / 2.0,
+                    y_left_m: w1 / 2.0,
+                },
+                Gate {
+                    x0_m: x[2],
+                    x1_m: x[3],
+                    y_right_m: y3_right,
+                    y_left_m: y3_right + w3,
+                },
+                Gate {
+                    x0_m: x[4],
+                    x1_m: x[5],
+                    y_right_m: -w5 / 2.0,
+                    y_left_m: w5 / 2.0,
+                },
+            ],
+        }
+    }
+
+    /// The centre line through the gates, joined by straight lines across the open sections,
+    /// from x = 0 to `x_end`.
+    pub fn centre_line(&self, x_end: f64) -> Vec<(f64, f64)> {
+        let mut pts = vec![(0.0, 0.0)];
+        for g in &self.gates {
+            let yc = 0.5 * (g.y_left_m + g.y_right_m);
+            pts.push((g.x0_m, yc));
+            pts.push((g.x1_m, yc));
+        }
+        let last = pts[pts.len() - 1];
+        pts.push((x_end.max(last.0 + 1.0), last.1));
+        pts.dedup_by(|a, b| (a.0 - b.0).abs() < 1e-9);
+        pts
+    }
+}
+
+/// Keeps score of the cones: whether every wheel stayed inside every gate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LaneScore {
+    /// [m] largest distance by which a wheel was outside a gate (0: clean run).
+    pub worst_excursion_m: f64,
+    /// [s] first time a wheel was outside a gate, and which gate (0-based).
+    pub first_violation: Option<(f64, usize)>,
+    /// The vehicle reached the end of the last gate.
+    pub reached_end: bool,
+}
+
+impl LaneScore {
+    /// The run passed: the end was reached and no cone was touched.
+    pub fn in_lanes(&self) -> bool {
+        self.reached_end && self.first_violation.is_none()
+    }
+
+    /// Score one instant: the wheel contact points (body-width corners at the axles) of the
+    /// vehicle `v` at pose `truth` against the gates of `course`.
+    pub fn check(&mut self, course: &Course, v: &VehicleParams, truth: &Truth) {
+        let (s, c) = truth.psi_rad.sin_cos();
+        let half = v.body_width_m / 2.0;
+        let corners = [
+            (v.cg_to_front_m, half),
+            (v.cg_to_front_m, -half),
+            (-v.cg_to_rear_m(), half),
+            (-v.cg_to_rear_m(), -half),
+        ];
+        if let Some(last) = course.gates.last() {
+            if truth.x_m - v.cg_to_rear_m() * c.abs() >= last.x1_m {
+                self.reached_end = true;
+            }
+        }
+        for (bx, by) in corners {
+            let x = truth.x_m + bx * c - by * s;
+            let y = truth.y_m + bx * s + by * c;
+            for (gi, g) in course.gates.iter().enumerate() {
+                if x < g.x0_m || x > g.x1_m {
+                    continue;
+                }
+                let out = (g.y_right_m - y).max(y - g.y_left_m);
+                if out > 0.0 {
+                    self.worst_excursion_m = self.worst_excursion_m.max(out);
+                    if self.first_violation.is_none() {
+                        self.first_violation = Some((truth.t_s, gi));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The driver of a scenario.
+#[derive(Clone, Debug)]
+pub enum Driver {
+    /// Open-loop steering, no pedal.
+    Profile(SteerProfile),
+    /// Path following with preview, no pedal.
+    Preview(PreviewDriver),
+}
+
+impl Driver {
+    /// The driver's controls at time `t_s`, updated over `dt_s` from the vehicle's state.
+    pub fn update(&mut self, t_s: f64, truth: &Truth, dt_s: f64) -> DriverControls {
+        let (angle, rate) = match self {
+            Driver::Profile(p) => p.at(t_s),
+            Driver::Preview(d) => {
+                d.update(truth, dt_s);
+                d.steer()
+            }
+        };
+        DriverControls {
+            steer_wheel_rad: angle,
+            steer_wheel_rate_radps: rate,
+            driver_torque_nm: 0.0,
+            brake_pressed: false,
+        }
+    }
+
+    /// The path being followed, if any.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            Driver::Profile(_) => None,
+            Driver::Preview(d) => Some(d.path()),
+        }
+    }
+}
+
+/// A scenario, ready to run.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// Which scenario.
+    pub name: ScenarioName,
+    /// [m/s] initial speed.
+    pub speed_mps: f64,
+    /// [-] road friction.
+    pub mu: f64,
+    /// [s] simulated time.
+    pub duration_s: f64,
+    /// The driver model.
+    pub driver: Driver,
+    /// The cones, when the scenario has any.
+    pub course: Option<Course>,
+}
+
+/// [m] where the double lane change's first gate begins.
+pub const DLC_ENTRY_X_M: f64 = 50.0;
+
+fn check_option(name: ScenarioName, what: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(SimError::Scenario {
+            scenario: name.as_str().into(),
+            reason: format!("{what} = {v} is outside [{lo}, {hi}]"),
+        })
+    }
+}
+
+impl Scenario {
+    /// Build scenario `name` for vehicle `v` with the user's overrides.
+    pub fn build(
+        name: ScenarioName,
+        v: &VehicleParams,
+        opts: ScenarioOptions,
+    ) -> Result<Scenario, SimError> {
+        let (speed_kph, mu, duration_s) = match name {
+            ScenarioName::StepSteer => (80.0, 0.9, 8.0),
+            ScenarioName::Dlc => (95.0, 0.75, 8.0),
+            ScenarioName::Profile | ScenarioName::Path => (80.0, 0.9, 10.0),
+        };
+        let speed_kph = opts.speed_kph.unwrap_or(speed_kph);
+        let mu = opts.mu.unwrap_or(mu);
+        let duration_s = opts.duration_s.unwrap_or(duration_s);
+        check_option(name, "--speed-kph", speed_kph, 10.0, 250.0)?;
+        check_option(name, "--mu", mu, 0.05, 1.5)?;
+        check_option(name, "--duration-s", duration_s, 0.01, 3600.0)?;
+        let mut preview = PreviewSettings::default();
+        if let Some(p) = opts.preview_s {
+            check_option(name, "--preview-s", p, 0.1, 5.0)?;
+            preview.preview_s = p;
+        }
+        let missing = |what: &str| SimError::Scenario {
+            scenario: name.as_str().into(),
+            reason: format!("needs {what}"),
+        };
+        let mut course = None;
+        let driver = match name {
+            ScenarioName::StepSteer => Driver::Profile(SteerProfile::from_points_deg(
+                &[(0.0, 0.0), (1.0, 0.0), (1.1, 45.0)],
+                "step-steer",
+            )?),
+            ScenarioName::Dlc => {
+                let c = Course::iso3888_2(v.body_width_m, DLC_ENTRY_X_M);
+                let x_end = speed_kph / 3.6 * duration_s + 200.0;
+                let path = Path::new(&c.centre_line(x_end), "dlc")?;
+                course = Some(c);
+                Driver::Preview(PreviewDriver::new(path, v, preview))
+            }
+            ScenarioName::Profile => Driver::Profile(
+                opts.steer_profile
+                    .ok_or_else(|| missing("--steer-profile FILE"))?,
+            ),
+            ScenarioName::Path => Driver::Preview(PreviewDriver::new(
+                opts.path.ok_or_else(|| missing("--path FILE"))?,
+                v,
+                preview,
+            )),
+        };
+        Ok(Scenario {
+            name,
+            speed_mps: speed_kph / 3.6,
+            mu,
+            duration_s,
+            driver,
+            course,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iso_gates_for_the_suv() {
+        let c = Course::iso3888_2(1.9, 0.0);
+        let g = &c.gates;
+        assert!((g[0].y_left_m - g[0].y_right_m - 2.34).abs() < 1e-9);
+        assert!((g[1].y_right_m - g[0].y_left_m - 1.0).abs() < 1e-9);
+        assert!((g[1].y_left_m - g[1].y_right_m - 2.9).abs() < 1e-9);
+        // 1.3 b + 0.25 = 2.72 < 3: the minimum width applies.
+        assert!((g[2].y_left_m - g[2].y_right_m - 3.0).abs() < 1e-9);
+        assert_eq!(
+            (g[1].x0_m, g[1].x1_m, g[2].x0_m, g[2].x1_m),
+            (25.5, 36.5, 49.0, 61.0)
+        );
+        let line = c.centre_line(200.0);
+        assert_eq!(line.first(), Some(&(0.0, 0.0)));
+        assert!(line.windows(2).all(|w| w[1].0 > w[0].0));
+    }
+
+    #[test]
+    fn lane_score() {
+        let v = VehicleParams::default();
+        let c = Course::iso3888_2(v.body_width_m, 10.0);
+        let mut s = LaneScore::default();
+        let mut t = Truth {
+            x_m: 15.0,
+            ..Truth::default()
+        };
+        s.check(&c, &v, &t);
+        assert_eq!(s.first_violation, None);
+        t.y_m = 0.5;
+        t.t_s = 1.0;
+        s.check(&c, &v, &t);
+        assert_eq!(s.first_violation, Some((1.0, 0)));
+        assert!((s.worst_excursion_m - (0.5 + 0.95 - 1.17)).abs() < 1e-9);
+        assert!(!s.in_lanes());
+    }
+
+    #[test]
+    fn options_are_checked() {
+        let v = VehicleParams::default();
+        let e = Scenario::build(
+            ScenarioName::Dlc,
+            &v,
+            ScenarioOptions {
+                mu: Some(-1.0),
+                ..Default::default()
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("--mu"), "{e}");
+        let e = Scenario::build(ScenarioName::Profile, &v, ScenarioOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("--steer-profile"), "{e}");
+        let s = Scenario::build(ScenarioName::StepSteer, &v, ScenarioOptions::default()).unwrap();
+        assert_eq!((s.mu, s.duration_s), (0.9, 8.0));
+        assert!((s.speed_mps - 80.0 / 3.6).abs() < 1e-12);
+    }
+}

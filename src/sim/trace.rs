@@ -1,0 +1,109 @@
+//! The trace CSV (design contract, section 3): one row per logged step, header first, SI
+//! units, ISO 8855 axes. `rho2_*` are Eq 6 from the plant's true forces and true capacity.
+
+use std::io::{self, Write};
+
+use super::plant::Truth;
+
+/// One logged instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TraceRow {
+    /// [s] time.
+    pub t_s: f64,
+    /// The plant's true state.
+    pub truth: Truth,
+    /// [rad/s] the controller's desired yaw rate r_d (Eq 18); NaN when none ran yet.
+    pub yaw_rate_ref_radps: f64,
+    /// [Nm] the controller's yaw moment demand Gz* (Eq 17, corrected sign).
+    pub yaw_moment_req_nm: f64,
+    /// [-] the controller's own estimate of rho2_max.
+    pub rho2_max_est: f64,
+    /// [rad] steering-wheel angle the driver holds, left +.
+    pub steer_wheel_rad: f64,
+    /// [Nm] torque requests the motors received, FL, FR, RL, RR.
+    pub torque_request_nm: [f64; 4],
+}
+
+/// The header row: the required columns first, then extras.
+pub const HEADER: &str = "t_s,x_m,y_m,psi_rad,vx_mps,vy_mps,yaw_rate_radps,yaw_rate_ref_radps,\
+beta_rad,ax_mps2,ay_mps2,steer_wheel_deg,torque_fl_nm,torque_fr_nm,torque_rl_nm,torque_rr_nm,\
+rho2_fl,rho2_fr,rho2_rl,rho2_rr,rho2_max,torque_req_fl_nm,torque_req_fr_nm,torque_req_rl_nm,\
+torque_req_rr_nm,yaw_moment_req_nm,rho2_max_est,fz_fl_n,fz_fr_n,fz_rl_n,fz_rr_n,\
+slip_angle_fl_rad,slip_angle_fr_rad,slip_angle_rl_rad,slip_angle_rr_rad,\
+kappa_fl,kappa_fr,kappa_rl,kappa_rr";
+
+/// Write `rows` as CSV with [`HEADER`]. `torque_*_nm` are the torques the motors deliver;
+/// `torque_req_*_nm` what was asked of them.
+pub fn write_trace<W: Write>(mut w: W, rows: &[TraceRow]) -> io::Result<()> {
+    writeln!(w, "{HEADER}")?;
+    for r in rows {
+        let t = &r.truth;
+        write!(
+            w,
+            "{:.4},{:.4},{:.4},{:.6},{:.4},{:.4},{:.6},{:.6},{:.6},{:.4},{:.4},{:.3}",
+            r.t_s,
+            t.x_m,
+            t.y_m,
+            t.psi_rad,
+            t.u_mps,
+            t.v_mps,
+            t.r_radps,
+            r.yaw_rate_ref_radps,
+            t.beta_rad,
+            t.ax_mps2,
+            t.ay_mps2,
+            r.steer_wheel_rad.to_degrees()
+        )?;
+        for v in t.motor_torque_nm {
+            write!(w, ",{v:.2}")?;
+        }
+        for v in t.rho2 {
+            write!(w, ",{v:.5}")?;
+        }
+        write!(w, ",{:.5}", t.rho2_max())?;
+        for v in r.torque_request_nm {
+            write!(w, ",{v:.2}")?;
+        }
+        write!(w, ",{:.1},{:.5}", r.yaw_moment_req_nm, r.rho2_max_est)?;
+        for v in t.fz_n {
+            write!(w, ",{v:.1}")?;
+        }
+        for v in t.slip_angle_rad {
+            write!(w, ",{v:.6}")?;
+        }
+        for v in t.kappa {
+            write!(w, ",{v:.6}")?;
+        }
+        writeln!(w)?;
+    }
+    w.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_has_the_required_columns_and_rows_match_it() {
+        let required = "t_s, x_m, y_m, psi_rad, vx_mps, vy_mps, yaw_rate_radps, \
+            yaw_rate_ref_radps, beta_rad, ax_mps2, ay_mps2, steer_wheel_deg, torque_fl_nm, \
+            torque_fr_nm, torque_rl_nm, torque_rr_nm, rho2_fl, rho2_fr, rho2_rl, rho2_rr, rho2_max";
+        let cols: Vec<&str> = HEADER.split(',').collect();
+        for c in required.split(',').map(str::trim) {
+            assert!(cols.contains(&c), "missing {c}");
+        }
+        let mut buf = Vec::new();
+        let row = TraceRow {
+            t_s: 0.005,
+            steer_wheel_rad: 1f64.to_radians(),
+            ..TraceRow::default()
+        };
+        write_trace(&mut buf, &[row, row]).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3);
+        assert_eq!(lines[1].split(',').count(), cols.len());
+        assert!(lines[1].starts_with("0.0050,"));
+        assert_eq!(lines[1].split(',').nth(11), Some("1.000"));
+    }
+}
