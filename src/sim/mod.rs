@@ -6,6 +6,7 @@
 //! * [`plant`]: the nonlinear double-track vehicle, fixed-step RK4.
 //! * [`noise`]: a small seeded random source, so that runs are repeatable bit for bit.
 //! * [`sensors`]: what the vehicle's sensors would measure (truth plus seeded noise and bias).
+//! * [`bus`]: the plant side of the CAN bus: readings into DBC frames, torque frames back.
 //! * [`driver`]: open-loop steering profiles and a path-following preview driver.
 //! * [`scenario`]: the paper's maneuvers (step steer, double lane change) and user files.
 //! * [`trace`]: one row per logged step, the trace CSV of the design contract.
@@ -15,6 +16,7 @@
 //! Nothing here reads a clock or does I/O except [`trace`] and [`plot`] writing to a
 //! caller-supplied writer or path.
 
+pub mod bus;
 // pub mod closed_loop;
 pub mod driver;
 pub mod motor;

@@ -1,0 +1,384 @@
+//! The simulated vehicle's side of the CAN bus: sensor readings into the DBC's input frames,
+//! torque-request frames back into per-motor commands.
+//!
+//! Every message the signal map reads from (wheel speeds, steering, IMU, driver demand, motor
+//! status, road friction) is sent at its `GenMsgCycleTime`, with COUNTER and CHECKSUM (E2E,
+//! design.md section 4), the values passing through the DBC codec so that quantisation and
+//! range clamping are those of the real bus. The start of each message's schedule is staggered
+//! by 1 ms per message, as ECUs on a real bus do not start in the same microsecond.
+//!
+//! Each inverter accepts its `MOTOR_TORQUE_REQ_*` frame only with a valid CRC and a fresh
+//! counter, and falls back to zero torque when no valid frame arrived for
+//! `timeout_cycles` of the message's cycle time (3 by default).
+//!
+//! No I/O, no clock: time comes in as an argument. Allocation-free after construction.
+
+use super::sensors::Readings;
+use crate::can::map::{Input, Output, SignalMap};
+use crate::can::{e2e, CanFrame, Network};
+
+/// [s] cycle time assumed for a message without `GenMsgCycleTime`.
+const DEFAULT_PERIOD_S: f64 = 0.010;
+/// Largest number of signals in one message (8 bytes of 1-bit signals).
+const MAX_SIGNALS: usize = 64;
+
+/// The sensor bus could not be built from this network and map.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum BusError {
+    /// A message has more signals than a classic CAN frame can carry.
+    #[error("message {0}: more than 64 signals")]
+    TooManySignals(String),
+    /// A message the bus must send or receive is not E2E protected.
+    #[error("message {0}: no COUNTER/CHECKSUM (design.md section 4)")]
+    NotProtected(String),
+}
+
+#[derive(Clone, Debug)]
+struct TxSlot {
+    message: usize,
+    period_s: f64,
+    next_s: f64,
+    counter: u8,
+    /// (signal index, logical input, scale) for each signal this message carries.
+    signals: Vec<(usize, Input, f64)>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct RxSlot {
+    message: usize,
+    id: u32,
+    extended: bool,
+    signal: usize,
+    scale: f64,
+    timeout_s: f64,
+    torque_nm: f64,
+    last_s: f64,
+    last_counter: Option<u8>,
+}
+
+/// Counters of what the inverters rejected.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BusCounters {
+    /// Input frames sent.
+    pub sent: u64,
+    /// Torque frames accepted.
+    pub accepted: u64,
+    /// Torque frames with a bad CRC, length or undecodable value.
+    pub rejected_crc: u64,
+    /// Torque frames repeating the previous counter.
+    pub rejected_counter: u64,
+    /// Values clamped by the encoder (outside the DBC range).
+    pub clamped: u64,
+}
+
+/// The plant's end of the bus. See the module documentation.
+#[derive(Clone, Debug)]
+pub struct SensorBus {
+    net: Network,
+    tx: Vec<TxSlot>,
+    rx: [RxSlot; 4],
+    values: [f64; MAX_SIGNALS],
+    counters: BusCounters,
+}
+
+fn input_value(r: &Readings, i: Input) -> f64 {
+    let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    match i {
+        Input::WheelSpeedFl => r.wheel_speed_radps[0],
+        Input::WheelSpeedFr => r.wheel_speed_radps[1],
+        Input::WheelSpeedRl => r.wheel_speed_radps[2],
+        Input::WheelSpeedRr => r.wheel_speed_radps[3],
+        Input::SteerWheelAngle => r.steer_wheel_rad,
+        Input::SteerWheelRate => r.steer_wheel_rate_radps,
+        Input::YawRate => r.yaw_rate_radps,
+        Input::LatAccel => r.ay_mps2,
+        Input::LongAccel => r.ax_mps2,
+        Input::DriverTorque => r.driver_torque_nm,
+        Input::BrakePressed => flag(r.brake_pressed),
+        Input::MotorTorqueFl => r.motor_torque_nm[0],
+        Input::MotorTorqueFr => r.motor_torque_nm[1],
+        Input::MotorTorqueRl => r.motor_torque_nm[2],
+        Input::MotorTorqueRr => r.motor_torque_nm[3],
+        Input::MotorSpeedFl => r.motor_speed_radps[0],
+        Input::MotorSpeedFr => r.motor_speed_radps[1],
+        Input::MotorSpeedRl => r.motor_speed_radps[2],
+        Input::MotorSpeedRr => r.motor_speed_radps[3],
+        Input::MotorFaultFl => flag(r.motor_fault[0]),
+        Input::MotorFaultFr => flag(r.motor_fault[1]),
+        Input::MotorFaultRl => flag(r.motor_fault[2]),
+        Input::MotorFaultRr => flag(r.motor_fault[3]),
+        Input::FrictionCoeff => r.mu,
+        Input::FrictionValid => flag(r.mu_valid),
+    }
+}
+
+fn period_s(net: &Network, message: usize) -> f64 {
+    net.messages[message]
+        .cycle_time_ms
+        .filter(|&ms| ms > 0)
+        .map_or(DEFAULT_PERIOD_S, |ms| f64::from(ms) / 1000.0)
+}
+
+impl SensorBus {
+    /// The bus for `net` as bound by `map`; inverters time out after `timeout_cycles` missed
+    /// torque frames.
+    pub fn new(net: &Network, map: &SignalMap, timeout_cycles: u32) -> Result<Self, BusError> {
+        let mut tx: Vec<TxSlot> = Vec::new();
+        for &input in Input::ALL {
+            let Some(b) = map.input(input) else { continue };
+            let slot = match tx.iter_mut().position(|s| s.message == b.message) {
+                Some(k) => &mut tx[k],
+                None => {
+                    let msg = &net.messages[b.message];
+                    if msg.signals.len() > MAX_SIGNALS {
+                        return Err(BusError::TooManySignals(msg.name.clone()));
+                    }
+                    if e2e::check(msg).is_err() {
+                        return Err(BusError::NotProtected(msg.name.clone()));
+                    }
+                    tx.push(TxSlot {
+                        message: b.message,
+                        period_s: period_s(net, b.message),
+                        next_s: 0.0,
+                        counter: 0,
+                        signals: Vec::new(),
+                    });
+                    let k = tx.len() - 1;
+                    &mut tx[k]
+                }
+            };
+            slot.signals.push((b.signal, input, b.scale));
+        }
+        // Stagger the schedules: message k starts k ms late (modulo its period).
+        tx.sort_by_key(|s| net.messages[s.message].id);
+        for (k, s) in tx.iter_mut().enumerate() {
+            s.next_s = (k as f64 * 0.001) % s.period_s;
+        }
+        let outputs = [
+            Output::TorqueRequestFl,
+            Output::TorqueRequestFr,
+            Output::TorqueRequestRl,
+            Output::TorqueRequestRr,
+        ];
+        let mut rx = [RxSlot {
+            message: 0,
+            id: 0,
+            extended: false,
+            signal: 0,
+            scale: 1.0,
+            timeout_s: 0.0,
+            torque_nm: 0.0,
+            last_s: f64::NEG_INFINITY,
+            last_counter: None,
+        }; 4];
+        for (slot, o) in rx.iter_mut().zip(outputs) {
+            let b = map.output(o);
+            let msg = &net.messages[b.message];
+            if msg.signals.len() > MAX_SIGNALS {
+                return Err(BusError::TooManySignals(msg.name.clone()));
+            }
+            if e2e::check(msg).is_err() {
+                return Err(BusError::NotProtected(msg.name.clone()));
+            }
+            slot.message = b.message;
+            slot.id = msg.id;
+            slot.extended = msg.extended;
+            slot.signal = b.signal;
+            slot.scale = b.scale;
+            // Half a period of margin so that a frame exactly on time never times out.
+            slot.timeout_s = (f64::from(timeout_cycles) + 0.5) * period_s(net, b.message);
+        }
+        Ok(Self {
+            net: net.clone(),
+            tx,
+            rx,
+            values: [f64::NAN; MAX_SIGNALS],
+            counters: BusCounters::default(),
+        })
+    }
+
+    /// Whether any input frame is due at `now_s` (read the sensors only then).
+    pub fn any_due(&self, now_s: f64) -> bool {
+        self.tx.iter().any(|s| now_s + 1e-9 >= s.next_s)
+    }
+
+    /// Append every input frame due at `now_s`, built from `readings`, to `out`.
+    pub fn poll(&mut self, now_s: f64, readings: &Readings, out: &mut Vec<CanFrame>) {
+        for slot in &mut self.tx {
+            if now_s + 1e-9 < slot.next_s {
+                continue;
+            }
+            // Catch up without bursts if the caller skipped time.
+            while slot.next_s <= now_s + 1e-9 {
+                slot.next_s += slot.period_s;
+            }
+            let msg = &self.net.messages[slot.message];
+            let n = msg.signals.len();
+            let values = &mut self.values[..n];
+            values.fill(f64::NAN);
+            for &(sig, input, scale) in &slot.signals {
+                values[sig] = input_value(readings, input) / scale;
+            }
+            let mut data = [0u8; 8];
+            let Ok(report) = msg.encode(values, &mut data) else {
+                continue;
+            };
+            self.counters.clamped += report.clamped as u64;
+            if e2e::protect(msg, slot.counter, &mut data).is_err() {
+                continue;
+            }
+            slot.counter = e2e::counter_next(slot.counter);
+            if let Some(f) = CanFrame::new(msg.id, msg.extended, &data[..msg.len]) {
+                out.push(f);
+                self.counters.sent += 1;
+            }
+        }
+    }
+
+    /// Offer a received frame to the inverters; returns whether one accepted it.
+    pub fn on_frame(&mut self, now_s: f64, frame: &CanFrame) -> bool {
+        if frame.is_remote() || frame.is_error() {
+            return false;
+        }
+        let id = frame.raw_id();
+        let ext = frame.is_extended();
+        let Some(slot) = self.rx.iter_mut().find(|s| s.id == id && s.extended == ext) else {
+            return false;
+        };
+        let msg = &self.net.messages[slot.message];
+        let Ok(counter) = e2e::verify(msg, frame.data()) else {
+            self.counters.rejected_crc += 1;
+            return false;
+        };
+        if slot.last_counter == Some(counter) {
+            self.counters.rejected_counter += 1;
+            return false;
+        }
+        let n = msg.signals.len();
+        if msg.decode(frame.data(), &mut self.values[..n]).is_err() {
+            self.counters.rejected_crc += 1;
+            return false;
+        }
+        let t = self.values[slot.signal] * slot.scale;
+        if !t.is_finite() {
+            self.counters.rejected_crc += 1;
+            return false;
+        }
+        slot.torque_nm = t;
+        slot.last_s = now_s;
+        slot.last_counter = Some(counter);
+        self.counters.accepted += 1;
+        true
+    }
+
+    /// [Nm] the torque command each motor follows at `now_s`: the last accepted request, or
+    /// zero once its frames stopped for longer than the timeout.
+    pub fn torque_commands(&self, now_s: f64) -> [f64; 4] {
+        self.rx.map(|s| {
+            if now_s - s.last_s <= s.timeout_s {
+                s.torque_nm
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// What was sent, accepted and rejected so far.
+    pub fn counters(&self) -> BusCounters {
+        self.counters
+    }
+
+    /// The network this bus speaks.
+    pub fn network(&self) -> &Network {
+        &self.net
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bus() -> (Network, SignalMap, SensorBus) {
+        let net = Network::embedded();
+        let map = SignalMap::embedded(&net).unwrap();
+        let bus = SensorBus::new(&net, &map, 3).unwrap();
+        (net, map, bus)
+    }
+
+    fn torque_frame(net: &Network, map: &SignalMap, o: Output, nm: f64, counter: u8) -> CanFrame {
+        let b = map.output(o);
+        let msg = &net.messages[b.message];
+        let mut values = vec![f64::NAN; msg.signals.len()];
+        values[b.signal] = b.from_si(nm);
+        let mut data = [0u8; 8];
+        msg.encode(&values, &mut data).unwrap();
+        e2e::protect(msg, counter, &mut data).unwrap();
+        CanFrame::new(msg.id, msg.extended, &data[..msg.len]).unwrap()
+    }
+
+    #[test]
+    fn sends_each_message_at_its_cycle_time_through_the_codec() {
+        let (net, map, mut bus) = bus();
+        let r = Readings {
+            wheel_speed_radps: [63.5, 63.4, 63.3, 63.2],
+            steer_wheel_rad: 45f64.to_radians(),
+            yaw_rate_radps: 0.2,
+            ay_mps2: 5.0,
+            mu: 0.75,
+            mu_valid: true,
+            ..Readings::default()
+        };
+        let mut out = Vec::new();
+        let mut per_id = std::collections::BTreeMap::new();
+        for k in 0..1000 {
+            out.clear();
+            bus.poll(k as f64 * 0.001, &r, &mut out);
+            for f in &out {
+                *per_id.entry(f.raw_id()).or_insert(0) += 1;
+                let mi = net.message_index(f.raw_id(), false).unwrap();
+                e2e::verify(&net.messages[mi], f.data()).unwrap();
+            }
+        }
+        // One second: 5 ms messages 200 times, 10 ms 100, 20 ms 50, 100 ms 10.
+        for (id, n) in &per_id {
+            let mi = net.message_index(*id, false).unwrap();
+            let period = net.messages[mi].cycle_time_ms.unwrap();
+            assert_eq!(*n, 1000 / period, "{}", net.messages[mi].name);
+        }
+        assert_eq!(per_id.len(), 9);
+        // Decoding gives back the values, quantised by the DBC.
+        let b = map.input(Input::YawRate).unwrap();
+        out.clear();
+        let mut bus2 = SensorBus::new(&net, &map, 3).unwrap();
+        bus2.poll(0.0, &r, &mut out);
+        bus2.poll(0.002, &r, &mut out);
+        let f = out
+            .iter()
+            .find(|f| f.raw_id() == net.messages[b.message].id)
+            .unwrap();
+        let mut vals = vec![0.0; net.messages[b.message].signals.len()];
+        net.messages[b.message].decode(f.data(), &mut vals).unwrap();
+        assert!((b.to_si(vals[b.signal]) - 0.2).abs() < 0.01f64.to_radians());
+    }
+
+    #[test]
+    fn torque_requests_checked_and_timed_out() {
+        let (net, map, mut bus) = bus();
+        let f = torque_frame(&net, &map, Output::TorqueRequestFr, 123.4, 1);
+        assert!(bus.on_frame(0.100, &f));
+        assert_eq!(bus.torque_commands(0.101)[1], 123.4);
+        assert_eq!(bus.torque_commands(0.101)[0], 0.0);
+        // The same counter again is rejected; a corrupt frame too.
+        assert!(!bus.on_frame(0.105, &f));
+        let mut data = [0u8; 8];
+        data.copy_from_slice(f.data());
+        data[0] ^= 1;
+        let bad = CanFrame::new(f.raw_id(), false, &data).unwrap();
+        assert!(!bus.on_frame(0.105, &bad));
+        let c = bus.counters();
+        assert_eq!((c.accepted, c.rejected_counter, c.rejected_crc), (1, 1, 1));
+        // Held for 3 cycles (+ half), then zero.
+        assert_eq!(bus.torque_commands(0.117)[1], 123.4);
+        assert_eq!(bus.torque_commands(0.118)[1], 0.0);
+    }
+}
