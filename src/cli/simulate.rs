@@ -1,11 +1,220 @@
-//! `tvgw simulate`.
+//! `tvgw simulate`: the simulated vehicle and the controller in one process, as fast as the
+//! CPU allows. Writes the trace CSV, draws the paper's figures, prints a one-line summary.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+use anyhow::Context;
+
+use tvgw::can::map::SignalMap;
+use tvgw::can::Network;
+use tvgw::config::Config;
+use tvgw::control::Mode;
+use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
+use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
+use tvgw::sim::map_ecu::{EvenSplit, MapEcu};
+use tvgw::sim::plot::{self, PlotRun};
+use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+use tvgw::sim::trace;
 
 /// Arguments of `tvgw simulate`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The maneuver: step-steer (paper Table 3), dlc (Table 5, ISO 3888-2), profile, path.
+    #[arg(long, value_enum)]
+    pub scenario: ScenarioName,
+    /// The low-level controller.
+    #[arg(long, value_enum, default_value_t = Mode::Mpc)]
+    pub controller: Mode,
+    /// Run off, nonpredictive and mpc and overlay them.
+    #[arg(long)]
+    pub compare: bool,
+    /// Overrides, files and outputs (boxed: keeps the subcommand enum small).
+    #[command(flatten)]
+    pub opts: Box<Options>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`tvgw simulate` is not built yet")
+/// The options of `tvgw simulate` beyond the scenario and the controller.
+#[derive(clap::Args, Debug)]
+pub struct Options {
+    /// [km/h] initial speed (default: the scenario's).
+    #[arg(long)]
+    pub speed_kph: Option<f64>,
+    /// [-] road friction coefficient (default: the scenario's).
+    #[arg(long)]
+    pub mu: Option<f64>,
+    /// [s] simulated time (default: the scenario's).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Configuration TOML (vehicle, controller, plant, ...); default: the embedded SUV.
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<PathBuf>,
+    /// Steering profile CSV `t_s,steer_wheel_deg` (scenario profile).
+    #[arg(long, value_name = "FILE")]
+    pub steer_profile: Option<PathBuf>,
+    /// Path CSV `x_m,y_m` for the preview driver (scenario path).
+    #[arg(long, value_name = "FILE")]
+    pub path: Option<PathBuf>,
+    /// [s] preview window of the path-following driver (default 1.5, paper Table 5).
+    #[arg(long)]
+    pub preview_s: Option<f64>,
+    /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Write the trace CSV here (with --compare: one file per controller, `-off`,
+    /// `-nonpredictive`, `-mpc` before the extension).
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+    /// Draw the figures here (.svg or .png).
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+    /// DBC file (default: the embedded dbc/tvgw.dbc).
+    #[arg(long, value_name = "FILE")]
+    pub dbc: Option<PathBuf>,
+    /// Signal map (default: the embedded dbc/tvgw.map.toml).
+    #[arg(long, value_name = "FILE")]
+    pub map: Option<PathBuf>,
+}
+
+fn read(path: &Path) -> anyhow::Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))
+}
+
+/// `name.csv` -> `name-mpc.csv`.
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}-{suffix}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{suffix}"),
+    };
+    path.with_file_name(name)
+}
+
+fn mode_name(m: Mode) -> &'static str {
+    match m {
+        Mode::Off => "off",
+        Mode::Nonpredictive => "nonpredictive",
+        Mode::Mpc => "mpc",
+    }
+}
+
+/// Everything a run needs, loaded and validated once.
+struct Setup {
+    config: Config,
+    net: Network,
+    map: SignalMap,
+    scenario: Scenario,
+}
+
+fn setup(scenario: ScenarioName, args: &Options) -> anyhow::Result<Setup> {
+    let mut config = Config::load(args.vehicle.as_deref())?;
+    if let Some(seed) = args.seed {
+        config.plant.sensors.seed = seed;
+    }
+    let net = match &args.dbc {
+        Some(p) => Network::from_file(p)?,
+        None => Network::embedded(),
+    };
+    let map = match &args.map {
+        Some(p) => SignalMap::from_file(p, &net)?,
+        None => SignalMap::embedded(&net)?,
+    };
+    let steer_profile = match &args.steer_profile {
+        Some(p) => Some(SteerProfile::from_csv(&read(p)?, &p.display().to_string())?),
+        None => None,
+    };
+    let path = match &args.path {
+        Some(p) => Some(DrivePath::from_csv(&read(p)?, &p.display().to_string())?),
+        None => None,
+    };
+    let opts = ScenarioOptions {
+        speed_kph: args.speed_kph,
+        mu: args.mu,
+        duration_s: args.duration_s,
+        preview_s: args.preview_s,
+        steer_profile,
+        path,
+    };
+    let scenario = Scenario::build(scenario, &config.vehicle, opts)?;
+    Ok(Setup {
+        config,
+        net,
+        map,
+        scenario,
+    })
+}
+
+/// One closed-loop run of `s` with controller `mode`.
+fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
+    let vehicle = SimVehicle::new(
+        &s.config.vehicle,
+        &s.config.plant,
+        s.scenario.clone(),
+        &s.net,
+        &s.map,
+    )?;
+    match mode {
+        Mode::Off => {
+            let mut ecu = MapEcu::new(&s.net, &s.map, EvenSplit);
+            Ok(closed_loop::run(vehicle, &mut ecu))
+        }
+        Mode::Nonpredictive | Mode::Mpc => {
+            anyhow::bail!(
+                "--controller {}: the controller is not built yet",
+                mode_name(mode)
+            )
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let s = setup(args.scenario, &args.opts)?;
+    let modes: Vec<Mode> = if args.compare {
+        vec![Mode::Off, Mode::Nonpredictive, Mode::Mpc]
+    } else {
+        vec![args.controller]
+    };
+    let mut runs = Vec::new();
+    for &mode in &modes {
+        let r = run_one(&s, mode)?;
+        if let Some(path) = &args.opts.trace {
+            let path = if args.compare {
+                with_suffix(path, mode_name(mode))
+            } else {
+                path.clone()
+            };
+            let f = std::fs::File::create(&path)
+                .with_context(|| format!("{}: cannot create", path.display()))?;
+            trace::write_trace(std::io::BufWriter::new(f), &r.rows)
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+        }
+        println!(
+            "{} {}: {}",
+            s.scenario.name.as_str(),
+            mode_name(mode),
+            r.summary.line()
+        );
+        runs.push((mode, r));
+    }
+    if let Some(path) = &args.opts.plot {
+        let plot_runs: Vec<PlotRun> = runs
+            .iter()
+            .map(|(m, r)| PlotRun {
+                label: mode_name(*m),
+                rows: &r.rows,
+            })
+            .collect();
+        let title = format!(
+            "{} at {:.0} km/h, mu {:.2}",
+            s.scenario.name.as_str(),
+            s.scenario.speed_mps * 3.6,
+            s.scenario.mu
+        );
+        let course = runs.first().and_then(|(_, r)| r.course.as_ref());
+        plot::draw(path, &title, &plot_runs, course, s.scenario.driver.path())
+            .with_context(|| format!("{}: cannot draw", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,330 @@
+//! The closed loop in one process: plant -> sensors -> bus frames -> ECU -> torque frames ->
+//! motors, stepped as fast as the CPU allows and deterministic.
+//!
+//! [`SimVehicle`] is the vehicle side (plant, sensors, driver, [`SensorBus`]); it only speaks
+//! CAN frames, so the same object drives an ECU in this process ([`run`]) or over a socket.
+//! [`Ecu`] is what sits on the other end: the gateway's per-cycle core, fed frames with their
+//! time and cycled every 5 ms.
+
+use super::bus::{BusCounters, BusError, SensorBus};
+use super::plant::{Plant, Truth};
+use super::scenario::{Course, LaneScore, Scenario};
+use super::sensors::{DriverControls, Sensors};
+use super::trace::TraceRow;
+use super::PlantParams;
+use crate::can::map::SignalMap;
+use crate::can::{CanFrame, Network};
+use crate::vehicle::{VehicleParams, G};
+
+/// [s] the controller's cycle (paper Table 4: Ts = 5 ms).
+pub const CYCLE_S: f64 = 0.005;
+/// [s] how often the path-following driver re-plans.
+const DRIVER_UPDATE_S: f64 = 0.005;
+/// Missed torque frames after which an inverter falls back to zero torque.
+pub const TORQUE_TIMEOUT_CYCLES: u32 = 3;
+
+/// What an ECU reports about one of its cycles, for the trace.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EcuReport {
+    /// [rad/s] desired yaw rate r_d (Eq 18), CCW +; NaN when the ECU has none.
+    pub yaw_rate_ref_radps: f64,
+    /// [Nm] yaw moment demand Gz*, CCW +.
+    pub yaw_moment_req_nm: f64,
+    /// [-] the ECU's estimate of rho2_max.
+    pub rho2_max_est: f64,
+}
+
+/// The ECU on the other end of the bus.
+pub trait Ecu {
+    /// A frame from the vehicle, received at `now_s`.
+    fn on_frame(&mut self, now_s: f64, frame: &CanFrame);
+    /// One control cycle at `now_s`: push the frames to send into `out`.
+    fn cycle(&mut self, now_s: f64, out: &mut Vec<CanFrame>) -> EcuReport;
+}
+
+/// The simulated vehicle: plant, sensors, driver and the plant side of the bus.
+#[derive(Clone, Debug)]
+pub struct SimVehicle {
+    vehicle: VehicleParams,
+    plant: Plant,
+    sensors: Sensors,
+    bus: SensorBus,
+    scenario: Scenario,
+    controls: DriverControls,
+    lanes: LaneScore,
+    steps: u64,
+    driver_every: u64,
+}
+
+impl SimVehicle {
+    /// The vehicle of `vehicle` and `plant` parameters at the start of `scenario`, speaking
+    /// `net` as bound by `map`.
+    pub fn new(
+        vehicle: &VehicleParams,
+        plant: &PlantParams,
+        scenario: Scenario,
+        net: &Network,
+        map: &SignalMap,
+    ) -> Result<Self, BusError> {
+        let p = Plant::new(vehicle, plant, scenario.mu, scenario.speed_mps);
+        let driver_every = ((DRIVER_UPDATE_S / p.step_s()).round() as u64).max(1);
+        let mut v = Self {
+            vehicle: vehicle.clone(),
+            plant: p,
+            sensors: Sensors::new(&plant.sensors),
+            bus: SensorBus::new(net, map, TORQUE_TIMEOUT_CYCLES)?,
+            scenario,
+            controls: DriverControls::default(),
+            lanes: LaneScore::default(),
+            steps: 0,
+            driver_every,
+        };
+        v.update_driver();
+        Ok(v)
+    }
+
+    /// [s] simulated time.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.plant.step_s()
+    }
+
+    /// [s] the plant's integration step.
+    pub fn step_s(&self) -> f64 {
+        self.plant.step_s()
+    }
+
+    /// The plant's true state.
+    pub fn truth(&self) -> &Truth {
+        self.plant.truth()
+    }
+
+    /// What the driver does now.
+    pub fn controls(&self) -> &DriverControls {
+        &self.controls
+    }
+
+    /// The scenario being driven.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The cones so far.
+    pub fn lanes(&self) -> &LaneScore {
+        &self.lanes
+    }
+
+    /// The bus counters.
+    pub fn bus_counters(&self) -> BusCounters {
+        self.bus.counters()
+    }
+
+    /// [Nm] the torque commands the motors follow now.
+    pub fn torque_commands(&self) -> [f64; 4] {
+        self.bus.torque_commands(self.time_s())
+    }
+
+    /// The sensor frames due now, appended to `out`.
+    pub fn emit(&mut self, out: &mut Vec<CanFrame>) {
+        let t = self.time_s();
+        if self.bus.any_due(t) {
+            let r = self
+                .sensors
+                .read(self.plant.truth(), &self.controls, self.plant.mu());
+            self.bus.poll(t, &r, out);
+        }
+    }
+
+    /// A frame for the motors, received now; returns whether an inverter accepted it.
+    pub fn on_frame(&mut self, frame: &CanFrame) -> bool {
+        self.bus.on_frame(self.time_s(), frame)
+    }
+
+    fn update_driver(&mut self) {
+        let t = self.time_s();
+        let dt = self.driver_every as f64 * self.plant.step_s();
+        self.controls = self.scenario.driver.update(t, self.plant.truth(), dt);
+    }
+
+    /// Advance one plant step: the motors follow their commands, the driver steers.
+    pub fn advance(&mut self) {
+        let cmd = self.bus.torque_commands(self.time_s());
+        self.plant.step(&cmd, self.controls.steer_wheel_rad);
+        self.steps += 1;
+        if let Some(course) = &self.scenario.course {
+            self.lanes.check(course, &self.vehicle, self.plant.truth());
+        }
+        if self.steps % self.driver_every == 0 {
+            self.update_driver();
+        }
+    }
+}
+
+/// Eq 18 with the plant's truth: r* = delta u / (L + K u^2) limited to mu g / u, with the
+/// understeer gradient K of the vehicle parameters (k_us = K g).
+pub fn reference_yaw_rate(v: &VehicleParams, u_mps: f64, delta_rad: f64, mu: f64) -> f64 {
+    let u = u_mps.max(0.1);
+    let k = v.understeer_gradient_rad_per_mps2();
+    let r = delta_rad * u / (v.wheelbase_m + k * u * u);
+    let lim = mu * G / u;
+    r.clamp(-lim, lim)
+}
+
+/// The figures of one run (the one-line summary and the paper table).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Summary {
+    /// [rad] largest |beta|.
+    pub peak_abs_beta_rad: f64,
+    /// [-] largest rho2_max (true forces and capacity).
+    pub peak_rho2_max: f64,
+    /// [rad/s] RMS of r - r_d over the run.
+    pub rms_yaw_err_radps: f64,
+    /// [rad/s] RMS of r - r_d over the last 3 s (after the transient).
+    pub rms_yaw_err_settled_radps: f64,
+    /// [rad/s] largest |r - r_d|.
+    pub peak_yaw_err_radps: f64,
+    /// [%] largest excess of r over r_d in r_d's direction, relative to the peak |r_d|.
+    pub overshoot_pct: f64,
+    /// [rad/s] largest |r_d|.
+    pub peak_abs_yaw_ref_radps: f64,
+    /// [m/s] speed at the end.
+    pub final_speed_mps: f64,
+    /// The cones (scenarios with a course only).
+    pub lanes: Option<LaneScore>,
+}
+
+impl Summary {
+    /// The figures of a logged run; `lanes` for scenarios with cones.
+    pub fn of(rows: &[TraceRow], lanes: Option<LaneScore>) -> Summary {
+        let mut s = Summary {
+            lanes,
+            ..Summary::default()
+        };
+        let t_end = rows.last().map_or(0.0, |r| r.t_s);
+        let (mut sq, mut n, mut sq_late, mut n_late) = (0.0, 0usize, 0.0, 0usize);
+        let mut excess: f64 = 0.0;
+        for r in rows {
+            let t = &r.truth;
+            s.peak_abs_beta_rad = s.peak_abs_beta_rad.max(t.beta_rad.abs());
+            s.peak_rho2_max = s.peak_rho2_max.max(t.rho2_max());
+            let rd = r.yaw_rate_ref_radps;
+            if !rd.is_finite() {
+                continue;
+            }
+            let e = t.r_radps - rd;
+            sq += e * e;
+            n += 1;
+            if r.t_s >= t_end - 3.0 {
+                sq_late += e * e;
+                n_late += 1;
+            }
+            s.peak_yaw_err_radps = s.peak_yaw_err_radps.max(e.abs());
+            s.peak_abs_yaw_ref_radps = s.peak_abs_yaw_ref_radps.max(rd.abs());
+            if rd.abs() > 1e-3 {
+                excess = excess.max(t.r_radps * rd.signum() - rd.abs());
+            }
+        }
+        s.rms_yaw_err_radps = if n > 0 { (sq / n as f64).sqrt() } else { 0.0 };
+        s.rms_yaw_err_settled_radps = if n_late > 0 {
+            (sq_late / n_late as f64).sqrt()
+        } else {
+            0.0
+        };
+        s.overshoot_pct = if s.peak_abs_yaw_ref_radps > 1e-3 {
+            100.0 * excess / s.peak_abs_yaw_ref_radps
+        } else {
+            0.0
+        };
+        s.final_speed_mps = rows.last().map_or(0.0, |r| r.truth.u_mps);
+        s
+    }
+
+    /// One line for a terminal.
+    pub fn line(&self) -> String {
+        let lanes = match &self.lanes {
+            None => String::new(),
+            Some(l) if l.in_lanes() => ", in lanes".into(),
+            Some(l) if !l.reached_end => ", did not reach the last gate".into(),
+            Some(l) => format!(
+                ", left the lanes (gate {}, at {:.2} s, worst {:.2} m out)",
+                l.first_violation.map_or(0, |v| v.1 + 1),
+                l.first_violation.map_or(0.0, |v| v.0),
+                l.worst_excursion_m
+            ),
+        };
+        format!(
+            "peak |beta| {:.2} deg, peak rho2_max {:.3}, RMS yaw-rate error {:.2} deg/s \
+             (peak {:.2}, overshoot {:.1} %){lanes}",
+            self.peak_abs_beta_rad.to_degrees(),
+            self.peak_rho2_max,
+            self.rms_yaw_err_radps.to_degrees(),
+            self.peak_yaw_err_radps.to_degrees(),
+            self.overshoot_pct,
+        )
+    }
+}
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    /// One row per control cycle.
+    pub rows: Vec<TraceRow>,
+    /// Its figures.
+    pub summary: Summary,
+    /// The bus counters of the vehicle side.
+    pub bus: BusCounters,
+    /// The cones, when the scenario has a course.
+    pub course: Option<Course>,
+}
+
+/// Drive `vehicle` with `ecu` for the scenario's duration; log every control cycle.
+pub fn run<E: Ecu>(mut vehicle: SimVehicle, ecu: &mut E) -> RunResult {
+    let h = vehicle.step_s();
+    let per_cycle = ((CYCLE_S / h).round() as u64).max(1);
+    let steps = (vehicle.scenario.duration_s / h).round() as u64;
+    let mut rows = Vec::with_capacity((steps / per_cycle + 2) as usize);
+    let mut rx: Vec<CanFrame> = Vec::with_capacity(32);
+    let mut tx: Vec<CanFrame> = Vec::with_capacity(32);
+    let v = vehicle.vehicle.clone();
+    let mu = vehicle.scenario.mu;
+    for n in 0..=steps {
+        let t = vehicle.time_s();
+        rx.clear();
+        vehicle.emit(&mut rx);
+        for f in &rx {
+            ecu.on_frame(t, f);
+        }
+        if n % per_cycle == 0 {
+            tx.clear();
+            let rep = ecu.cycle(t, &mut tx);
+            for f in &tx {
+                vehicle.on_frame(f);
+            }
+            let truth = *vehicle.truth();
+            let steer = vehicle.controls().steer_wheel_rad;
+            let r_ref = if rep.yaw_rate_ref_radps.is_finite() {
+                rep.yaw_rate_ref_radps
+            } else {
+                reference_yaw_rate(&v, truth.u_mps, steer / v.steering_ratio, mu)
+            };
+            rows.push(TraceRow {
+                t_s: t,
+                truth,
+                yaw_rate_ref_radps: r_ref,
+                yaw_moment_req_nm: rep.yaw_moment_req_nm,
+                rho2_max_est: rep.rho2_max_est,
+                steer_wheel_rad: steer,
+                torque_request_nm: vehicle.torque_commands(),
+            });
+        }
+        if n < steps {
+            vehicle.advance();
+        }
+    }
+    let lanes = vehicle.scenario.course.as_ref().map(|_| *vehicle.lanes());
+    RunResult {
+        summary: Summary::of(&rows, lanes),
+        rows,
+        bus: vehicle.bus_counters(),
+        course: vehicle.scenario.course.clone(),
+    }
+}
