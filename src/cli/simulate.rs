@@ -9,10 +9,10 @@ use anyhow::Context;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
-use tvgw::control::Mode;
+use tvgw::control::{Controller, Mode};
 use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
-use tvgw::sim::map_ecu::{EvenSplit, MapEcu};
+use tvgw::sim::map_ecu::MapEcu;
 use tvgw::sim::plot::{self, PlotRun};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::trace;
@@ -155,18 +155,9 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
         &s.net,
         &s.map,
     )?;
-    match mode {
-        Mode::Off => {
-            let mut ecu = MapEcu::new(&s.net, &s.map, EvenSplit);
-            Ok(closed_loop::run(vehicle, &mut ecu))
-        }
-        Mode::Nonpredictive | Mode::Mpc => {
-            anyhow::bail!(
-                "--controller {}: the controller is not built yet",
-                mode_name(mode)
-            )
-        }
-    }
+    let law = Controller::new(&s.config.vehicle, &s.config.controller, mode);
+    let mut ecu = MapEcu::new(&s.net, &s.map, law);
+    Ok(closed_loop::run(vehicle, &mut ecu))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

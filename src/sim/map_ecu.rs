@@ -7,12 +7,18 @@
 use super::closed_loop::{Ecu, EcuReport, CYCLE_S};
 use crate::can::map::{Input, Output, SignalMap};
 use crate::can::{e2e, CanFrame, Network};
-use crate::control::{Inputs, Outputs};
+use crate::control::{Controller, Inputs, Outputs};
 
 /// A control law: one cycle from inputs to outputs.
 pub trait ControlLaw {
     /// One control cycle.
     fn step(&mut self, inputs: &Inputs) -> Outputs;
+}
+
+impl ControlLaw for Controller {
+    fn step(&mut self, inputs: &Inputs) -> Outputs {
+        Controller::step(self, inputs)
+    }
 }
 
 /// No control: the driver's torque request split evenly over the four wheels.
