@@ -1,5 +1,7 @@
-//! `tvgw simulate`: the simulated vehicle and the controller in one process, as fast as the
-//! CPU allows. Writes the trace CSV, draws the paper's figures, prints a one-line summary.
+//! `tvgw simulate`: the simulated vehicle and the gateway in one process, as fast as the CPU
+//! allows: plant -> sensor frames -> `Gateway::on_frame`, `Gateway::cycle` every 5 ms ->
+//! torque frames -> motors. Writes the trace CSV, draws the paper's figures, prints a
+//! one-line summary.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -9,10 +11,10 @@ use anyhow::Context;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
-use tvgw::control::{Controller, Mode};
+use tvgw::control::Mode;
+use tvgw::pipeline::Gateway;
 use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
-use tvgw::sim::map_ecu::MapEcu;
 use tvgw::sim::plot::{self, PlotRun};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::trace;
@@ -155,9 +157,9 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
         &s.net,
         &s.map,
     )?;
-    let law = Controller::new(&s.config.vehicle, &s.config.controller, mode);
-    let mut ecu = MapEcu::new(&s.net, &s.map, law);
-    Ok(closed_loop::run(vehicle, &mut ecu))
+    // The gateway's per-cycle core: the same code the daemon runs on the vehicle.
+    let mut gw = Gateway::new(&s.config, s.net.clone(), s.map.clone(), mode)?;
+    Ok(closed_loop::run(vehicle, &mut gw))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

@@ -14,6 +14,7 @@ use super::trace::TraceRow;
 use super::PlantParams;
 use crate::can::map::SignalMap;
 use crate::can::{CanFrame, Network};
+use crate::pipeline::{Gateway, TxFrames};
 use crate::vehicle::{VehicleParams, G};
 
 /// [s] the controller's cycle (paper Table 4: Ts = 5 ms).
@@ -32,6 +33,10 @@ pub struct EcuReport {
     pub yaw_moment_req_nm: f64,
     /// [-] the ECU's estimate of rho2_max.
     pub rho2_max_est: f64,
+    /// `TVGW_STATUS.STATE` after the cycle (`can::status::STATE_*`).
+    pub state: u8,
+    /// `TVGW_STATUS.FAULTS` bits sent.
+    pub faults: u32,
 }
 
 /// The ECU on the other end of the bus.
@@ -40,6 +45,27 @@ pub trait Ecu {
     fn on_frame(&mut self, now_s: f64, frame: &CanFrame);
     /// One control cycle at `now_s`: push the frames to send into `out`.
     fn cycle(&mut self, now_s: f64, out: &mut Vec<CanFrame>) -> EcuReport;
+}
+
+/// The gateway's per-cycle core, the very code `tvgw run` runs. Offline there is no wall
+/// clock, so `CYCLE_TIME_US` is sent as 0 (and the run stays deterministic).
+impl Ecu for Gateway {
+    fn on_frame(&mut self, now_s: f64, frame: &CanFrame) {
+        Gateway::on_frame(self, now_s, frame);
+    }
+
+    fn cycle(&mut self, now_s: f64, out: &mut Vec<CanFrame>) -> EcuReport {
+        let mut tx = TxFrames::default();
+        let rep = Gateway::cycle(self, now_s, 0, &mut tx);
+        out.extend_from_slice(tx.as_slice());
+        EcuReport {
+            yaw_rate_ref_radps: rep.outputs.yaw_rate_ref_radps,
+            yaw_moment_req_nm: rep.outputs.yaw_moment_req_nm,
+            rho2_max_est: rep.outputs.rho2_max_est,
+            state: rep.state.code(),
+            faults: rep.faults,
+        }
+    }
 }
 
 /// The simulated vehicle: plant, sensors, driver and the plant side of the bus.
@@ -312,6 +338,8 @@ pub fn run<E: Ecu>(mut vehicle: SimVehicle, ecu: &mut E) -> RunResult {
                 yaw_rate_ref_radps: r_ref,
                 yaw_moment_req_nm: rep.yaw_moment_req_nm,
                 rho2_max_est: rep.rho2_max_est,
+                state: rep.state,
+                faults: rep.faults,
                 steer_wheel_rad: steer,
                 torque_request_nm: vehicle.torque_commands(),
             });

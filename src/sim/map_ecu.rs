@@ -175,6 +175,8 @@ impl<L: ControlLaw> Ecu for MapEcu<L> {
             yaw_rate_ref_radps: o.yaw_rate_ref_radps,
             yaw_moment_req_nm: o.yaw_moment_req_nm,
             rho2_max_est: o.rho2_max_est,
+            state: crate::can::status::STATE_ACTIVE,
+            faults: 0,
         }
     }
 }

@@ -18,6 +18,10 @@ pub struct TraceRow {
     pub yaw_moment_req_nm: f64,
     /// [-] the controller's own estimate of rho2_max.
     pub rho2_max_est: f64,
+    /// The gateway's state after the cycle (`TVGW_STATUS.STATE`).
+    pub state: u8,
+    /// The gateway's fault bits (`TVGW_STATUS.FAULTS`).
+    pub faults: u32,
     /// [rad] steering-wheel angle the driver holds, left +.
     pub steer_wheel_rad: f64,
     /// [Nm] torque requests the motors received, FL, FR, RL, RR.
@@ -30,7 +34,7 @@ beta_rad,ax_mps2,ay_mps2,steer_wheel_deg,torque_fl_nm,torque_fr_nm,torque_rl_nm,
 rho2_fl,rho2_fr,rho2_rl,rho2_rr,rho2_max,torque_req_fl_nm,torque_req_fr_nm,torque_req_rl_nm,\
 torque_req_rr_nm,yaw_moment_req_nm,rho2_max_est,fz_fl_n,fz_fr_n,fz_rl_n,fz_rr_n,\
 slip_angle_fl_rad,slip_angle_fr_rad,slip_angle_rl_rad,slip_angle_rr_rad,\
-kappa_fl,kappa_fr,kappa_rl,kappa_rr";
+kappa_fl,kappa_fr,kappa_rl,kappa_rr,gateway_state,gateway_faults";
 
 /// Write `rows` as CSV with [`HEADER`]. `torque_*_nm` are the torques the motors deliver;
 /// `torque_req_*_nm` what was asked of them.
@@ -74,7 +78,7 @@ pub fn write_trace<W: Write>(mut w: W, rows: &[TraceRow]) -> io::Result<()> {
         for v in t.kappa {
             write!(w, ",{v:.6}")?;
         }
-        writeln!(w)?;
+        writeln!(w, ",{},{}", r.state, r.faults)?;
     }
     w.flush()
 }
