@@ -145,7 +145,10 @@ impl VehicleParams {
             ("vehicle.wheel_inertia_kgm2", self.wheel_inertia_kgm2),
             ("vehicle.motor_max_torque_nm", self.motor_max_torque_nm),
             ("vehicle.motor_max_power_w", self.motor_max_power_w),
-            ("vehicle.motor_torque_rate_nmps", self.motor_torque_rate_nmps),
+            (
+                "vehicle.motor_torque_rate_nmps",
+                self.motor_torque_rate_nmps,
+            ),
             ("vehicle.motor_time_constant_s", self.motor_time_constant_s),
             ("vehicle.body_width_m", self.body_width_m),
         ];
