@@ -31,6 +31,8 @@ pub mod trace;
 pub use plant::Plant;
 pub use tire::TireParams;
 
+pub mod faults;
+
 use serde::{Deserialize, Serialize};
 
 use crate::vehicle::{require_positive, ParamError};
