@@ -9,10 +9,22 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
 
 use tvgw::can::map::SignalMap;
+use tvgw::can::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::can::Network;
 use tvgw::config::Config;
+use tvgw::control::Mode;
+use tvgw::gateway::core::PipelineCore;
+use tvgw::gateway::daemon::{self, DaemonOptions, Transport};
+use tvgw::gateway::record;
+use tvgw::gateway::systemd::Systemd;
+use tvgw::pipeline::Gateway;
 
 /// Arguments of `tvgw run`.
 #[derive(clap::Args, Debug)]
@@ -30,8 +42,8 @@ pub struct Args {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Low-level controller.
-    #[arg(long, value_enum, default_value_t = tvgw::control::Mode::Mpc)]
-    pub controller: tvgw::control::Mode,
+    #[arg(long, value_enum, default_value_t = Mode::Mpc)]
+    pub controller: Mode,
     /// Print cycle statistics every `[gateway] stats_interval_s` (a summary is always
     /// printed on exit).
     #[arg(long)]
@@ -80,6 +92,113 @@ pub fn load_network_and_map(
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let _ = args;
-    anyhow::bail!("`tvgw run` needs the pipeline, which this build does not have yet")
+    init_tracing();
+    let config = load_config(args.config.as_deref())?;
+    let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
+    let gateway = Gateway::new(&config, net, map, args.controller)?;
+    let mut params = config.gateway.clone();
+    // The period is the torque messages' cycle time in the DBC; [gateway] period_us must
+    // agree, or the receivers' timeouts would not fit what is sent.
+    let dbc_period_us = (gateway.period_s() * 1e6).round() as u32;
+    if dbc_period_us != params.period_us {
+        tracing::warn!(
+            "[gateway] period_us = {} but the DBC's torque messages have a {} us cycle time: using the DBC's",
+            params.period_us,
+            dbc_period_us
+        );
+        params.period_us = dbc_period_us;
+    }
+    let filters: Vec<IdFilter> = gateway
+        .subscriptions()
+        .into_iter()
+        .map(|(id, extended)| IdFilter { id, extended })
+        .collect();
+    let bus = CanBus::open(
+        &args.iface,
+        &BusOptions {
+            filters: Some(filters),
+            error_frames: true,
+            recv_own: false,
+            recv_timeout: Some(Duration::from_micros(u64::from(params.rx_poll_us))),
+        },
+    )?;
+    let bus: Arc<dyn Transport> = Arc::new(bus);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // A second signal while the first is being handled ends the process at once.
+        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())?;
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+
+    let (recorder, writer) = match &args.record {
+        Some(p) => {
+            let (r, w) = record::start(p, &args.iface, params.record_queue_frames)
+                .with_context(|| format!("cannot create the record file {}", p.display()))?;
+            (Some(r), Some(w))
+        }
+        None => (None, None),
+    };
+    let max_cycles = match args.duration_s {
+        Some(d) if d.is_finite() && d > 0.0 => Some((d / params.period_s()).ceil() as u64),
+        Some(d) => anyhow::bail!("--duration-s must be a positive number of seconds, got {d}"),
+        None => None,
+    };
+    tracing::info!(
+        "tvgw run on {}: controller {:?}, period {} us{}",
+        args.iface,
+        args.controller,
+        params.period_us,
+        args.record
+            .as_ref()
+            .map(|p| format!(", recording to {}", p.display()))
+            .unwrap_or_default()
+    );
+    let opts = DaemonOptions {
+        params,
+        stats: args.stats,
+        recorder,
+        stop,
+        max_cycles,
+        systemd: Systemd::from_env(),
+    };
+    let report = daemon::run(PipelineCore::new(gateway), bus.clone(), bus.clone(), opts)?;
+    let record_note = match writer {
+        Some(w) => {
+            let (written, dropped) = w.finish().context("writing the record file")?;
+            format!("; record: {written} lines, {dropped} dropped")
+        }
+        None => String::new(),
+    };
+    let c = report.counters;
+    eprintln!("tvgw summary: {}", report.stats);
+    eprintln!(
+        "tvgw summary: tx {} frames, tx queue full {}, tx errors {}; rx errors {}, rx queue drops {}, \
+         error frames {}, bus-off {}; last state {}; controlled stop {}{record_note}",
+        c.tx_frames,
+        c.tx_queue_full,
+        c.tx_errors,
+        c.rx_errors,
+        c.rx_queue_dropped,
+        c.error_frames,
+        c.bus_off,
+        tvgw::can::status::state_name(report.last.state).unwrap_or("?"),
+        if report.shutdown_complete {
+            "complete"
+        } else {
+            "timed out"
+        },
+    );
+    if args.json_summary {
+        let j = serde_json::json!({
+            "stats": report.stats,
+            "counters": report.counters,
+            "last_state": report.last.state,
+            "last_faults": report.last.faults,
+            "shutdown_complete": report.shutdown_complete,
+            "rt_warnings": report.rt_warnings,
+        });
+        println!("{j}");
+    }
+    Ok(ExitCode::SUCCESS)
 }

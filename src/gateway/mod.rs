@@ -9,10 +9,12 @@
 //! - [`stats`]: cycle compute time and wake-up jitter histograms, missed deadlines.
 //! - [`systemd`]: `Type=notify` readiness and watchdog pings.
 //! - [`record`]: the candump log of what the daemon received and sent.
+//! - [`core`]: the pipeline as the daemon's per-cycle core.
 //! - [`daemon`]: the receive, cycle and record threads, generic over the per-cycle core and
 //!   the transport; [`loopback`]: an in-process bus for tests and benchmarks.
 
 pub mod clock;
+pub mod core;
 pub mod daemon;
 pub mod loopback;
 pub mod record;

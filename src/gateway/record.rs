@@ -26,7 +26,12 @@ pub struct Entry {
 }
 
 /// Write one `candump -L` line: `(1700000000.123456) vcan0 0A0#0102...`.
-pub fn write_line(w: &mut impl Write, iface: &str, t_us: u64, f: &CanFrame) -> io::Result<()> {
+pub fn write_line<W: Write + ?Sized>(
+    w: &mut W,
+    iface: &str,
+    t_us: u64,
+    f: &CanFrame,
+) -> io::Result<()> {
     write!(
         w,
         "({}.{:06}) {} ",
