@@ -1,16 +1,16 @@
 //! `tvgw sim-ecu`: the simulated vehicle on a real CAN interface, in real time.
 //!
-//! The same plant, sensors, driver and sensor bus as `tvgw simulate`, stepped at the plant's
-//! step (1 ms) against absolute deadlines on the monotonic clock. Every input message goes
-//! out at its DBC cycle time with COUNTER and CHECKSUM; the inverters apply the torque
-//! requests they receive and fall back to zero torque when those stop for a few cycles.
+//! The very vehicle of `tvgw simulate` (`sim::closed_loop::SimVehicle`: plant, sensors,
+//! driver, sensor bus), stepped at the plant's step (1 ms) against absolute deadlines on the
+//! monotonic clock. Every input message goes out at its DBC cycle time with COUNTER and
+//! CHECKSUM; the inverters apply the torque requests they receive and fall back to zero
+//! torque when those stop for a few cycles.
 //!
-//! Before the maneuver begins the vehicle waits, frozen in its initial state (straight ahead
-//! at the scenario's speed) but already sending its frames, until the gateway's first
-//! `TVGW_STATUS` arrives and its state has left INIT (or `--settle-s` passed), or
-//! `--wait-s` passed without any status, so that tests do not race the gateway's start-up.
-//! Then scenario time starts at 0. Should the loop fall behind, the plant catches up with
-//! extra steps: a vehicle does not pause when its ECU is late.
+//! The vehicle sends nothing until the gateway's first valid `TVGW_STATUS` arrives (or
+//! `--wait-s` passed without one): then scenario time starts at 0 with the gateway in the
+//! same position as in `tvgw simulate`, alive and without inputs, and tests do not race its
+//! start-up. Should the loop fall behind, the plant catches up with extra steps: a vehicle
+//! does not pause when its ECU is late. The trace has one row per 5 ms, as `simulate`'s.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,16 +23,14 @@ use anyhow::Context;
 
 use tvgw::can::map::Output;
 use tvgw::can::socket::{BusOptions, CanBus, IdFilter, Received};
-use tvgw::can::{status, CanFrame};
-use tvgw::gateway::clock::monotonic_ns;
+use tvgw::can::CanFrame;
 use tvgw::gateway::rt::DeadlineTimer;
 use tvgw::gateway::stats::{Histogram, Percentiles};
-use tvgw::sim::bus::SensorBus;
+use tvgw::sim::closed_loop::{reference_yaw_rate, SimVehicle, Summary, CYCLE_S};
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
-use tvgw::sim::scenario::{LaneScore, Scenario, ScenarioName, ScenarioOptions};
-use tvgw::sim::sensors::{DriverControls, Sensors};
+use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::trace::{write_trace, TraceRow};
-use tvgw::sim::{Plant, SensorNoise};
+use tvgw::sim::SensorNoise;
 
 use super::run::{load_config, load_network_and_map};
 
@@ -79,24 +77,22 @@ pub struct Args {
     /// regardless.
     #[arg(long, default_value_t = 10.0)]
     pub wait_s: f64,
-    /// [s] after the first status frame, longest wait for the gateway to leave INIT.
-    #[arg(long, default_value_t = 1.0)]
-    pub settle_s: f64,
     /// Start at once, without waiting for a gateway.
     #[arg(long)]
     pub no_wait: bool,
     /// Sensors without noise and bias (quantisation by the codec remains).
     #[arg(long)]
     pub ideal_sensors: bool,
-    /// [s] trace row interval.
-    #[arg(long, default_value_t = 0.005)]
-    pub trace_interval_s: f64,
+    /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// What the gateway last said in `TVGW_STATUS`.
 #[derive(Clone, Copy, Debug)]
 struct GatewayStatus {
     state: u8,
+    faults: u32,
     yaw_rate_ref_radps: f64,
     yaw_moment_req_nm: f64,
     rho2_max: f64,
@@ -107,6 +103,7 @@ struct StatusDecoder {
     id: u32,
     extended: bool,
     state: tvgw::can::map::Binding,
+    faults: tvgw::can::map::Binding,
     yaw_rate_ref: tvgw::can::map::Binding,
     yaw_moment: tvgw::can::map::Binding,
     rho2: tvgw::can::map::Binding,
@@ -122,6 +119,7 @@ impl StatusDecoder {
             id: msg.id,
             extended: msg.extended,
             state,
+            faults: map.output(Output::StatusFaults),
             yaw_rate_ref: map.output(Output::StatusYawRateRef),
             yaw_moment: map.output(Output::StatusYawMomentReq),
             rho2: map.output(Output::StatusRho2Max),
@@ -138,11 +136,17 @@ impl StatusDecoder {
         msg.decode(f.data(), &mut self.values).ok()?;
         let v = |b: &tvgw::can::map::Binding| b.to_si(self.values[b.signal]);
         let state = v(&self.state);
+        let faults = v(&self.faults);
         Some(GatewayStatus {
             state: if state.is_finite() && (0.0..=255.0).contains(&state) {
                 state as u8
             } else {
                 u8::MAX
+            },
+            faults: if faults.is_finite() && faults >= 0.0 {
+                faults as u32
+            } else {
+                0
             },
             yaw_rate_ref_radps: v(&self.yaw_rate_ref),
             yaw_moment_req_nm: v(&self.yaw_moment),
@@ -151,19 +155,14 @@ impl StatusDecoder {
     }
 }
 
-enum Phase {
-    /// [ns] since when, and since when a status frame was seen.
-    Waiting {
-        status_since_ns: Option<u64>,
-    },
-    Running,
-}
-
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     super::run::init_tracing();
     let mut config = load_config(args.config.as_deref())?;
     if args.ideal_sensors {
         config.plant.sensors = SensorNoise::ideal();
+    }
+    if let Some(seed) = args.seed {
+        config.plant.sensors.seed = seed;
     }
     let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
     let read = |p: &PathBuf| {
@@ -177,7 +176,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(p) => Some(DrivePath::from_csv(&read(p)?, &p.display().to_string())?),
         None => None,
     };
-    let mut scenario = Scenario::build(
+    let scenario = Scenario::build(
         args.scenario,
         &config.vehicle,
         ScenarioOptions {
@@ -190,25 +189,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
     )?;
     anyhow::ensure!(
-        args.trace_interval_s > 0.0 && args.trace_interval_s <= 0.005 + 1e-12,
-        "--trace-interval-s must be in (0, 0.005]"
-    );
-    anyhow::ensure!(
         args.wait_s.is_finite() && args.wait_s >= 0.0,
-        "--wait-s must be >= 0"
+        "--wait-s must be a number of seconds >= 0"
     );
-
-    let mut plant = Plant::new(
-        &config.vehicle,
-        &config.plant,
-        scenario.mu,
-        scenario.speed_mps,
-    );
-    let mut sensors = Sensors::new(&config.plant.sensors);
-    let mut bus = SensorBus::new(&net, &map, 3)?;
+    let name = scenario.name;
+    let duration_s = scenario.duration_s;
+    let mu = scenario.mu;
+    let mut vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?;
     let mut status_dec = StatusDecoder::new(&net, &map);
 
-    // Receive: the four torque requests and the status frame.
+    // One socket: the four torque requests and the status frame in; the input frames out.
     let mut filters: Vec<IdFilter> = [
         Output::TorqueRequestFl,
         Output::TorqueRequestFr,
@@ -226,7 +216,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     })
     .collect();
     filters.dedup();
-    let rx = CanBus::open(
+    let bus = Arc::new(CanBus::open(
         &args.iface,
         &BusOptions {
             filters: Some(filters),
@@ -234,16 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             recv_own: false,
             recv_timeout: Some(Duration::from_millis(50)),
         },
-    )?;
-    let tx = CanBus::open(
-        &args.iface,
-        &BusOptions {
-            filters: Some(vec![]),
-            error_frames: false,
-            recv_own: false,
-            recv_timeout: Some(Duration::from_millis(50)),
-        },
-    )?;
+    )?);
 
     let stop = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, stop.clone())?;
@@ -252,13 +233,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (qtx, qrx) = sync_channel::<CanFrame>(512);
     let rx_stop = Arc::new(AtomicBool::new(false));
     let rx_thread = {
-        let rx_stop = rx_stop.clone();
+        let (rx_stop, bus) = (rx_stop.clone(), bus.clone());
         std::thread::Builder::new()
             .name("sim-ecu-rx".into())
             .spawn(move || {
                 let mut dropped = 0u64;
                 while !rx_stop.load(Ordering::Relaxed) {
-                    match rx.recv::<CanFrame>() {
+                    match bus.recv::<CanFrame>() {
                         Ok(Some(Received::Frame { frame, .. })) => {
                             if let Err(TrySendError::Full(_)) = qtx.try_send(frame) {
                                 dropped += 1;
@@ -278,125 +259,96 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             })?
     };
 
-    let step_s = plant.step_s();
+    let step_s = vehicle.step_s();
     let step_ns = (step_s * 1e9).round() as u64;
-    let trace_every = ((args.trace_interval_s / step_s).round() as u64).max(1);
-    let total_steps = (scenario.duration_s / step_s).round() as u64;
+    let per_row = ((CYCLE_S / step_s).round() as u64).max(1);
+    let total_steps = (duration_s / step_s).round() as u64;
     let mut timer = DeadlineTimer::new(step_ns);
-    let start_ns = monotonic_ns();
-    let mut phase = if args.no_wait {
-        Phase::Running
-    } else {
-        Phase::Waiting {
-            status_since_ns: None,
-        }
-    };
+    let start_ns = timer.next_deadline_ns();
+    let mut running = args.no_wait;
+    let mut started_after_s: Option<f64> = running.then_some(0.0);
     let mut status: Option<GatewayStatus> = None;
-    let mut controls = DriverControls::default();
-    let mut k: u64 = 0;
-    let mut rows: Vec<TraceRow> = Vec::with_capacity((total_steps / trace_every + 2) as usize);
-    let mut lane = LaneScore::default();
-    let mut out: Vec<CanFrame> = Vec::with_capacity(16);
+    let mut n: u64 = 0;
+    let mut rows: Vec<TraceRow> = Vec::with_capacity((total_steps / per_row + 2) as usize);
+    let mut out: Vec<CanFrame> = Vec::with_capacity(32);
     let mut lateness = Histogram::new();
     let mut caught_up = 0u64;
     let mut send_errors = 0u64;
-    let mut started_at_s = None;
-    let mut waited_without_status = false;
-    let mu_reported = scenario.mu;
+    let v = config.vehicle.clone();
 
-    while k < total_steps && !stop.load(Ordering::Relaxed) {
+    while n <= total_steps && !stop.load(Ordering::Relaxed) {
         let wake = timer.wait();
-        lateness.record(wake.lateness_ns() / 1000);
-        let bus_t = (wake.woke_ns - start_ns) as f64 * 1e-9;
-
+        let since_start_s = wake.woke_ns.saturating_sub(start_ns) as f64 * 1e-9;
         while let Ok(f) = qrx.try_recv() {
             if let Some(s) = status_dec.decode(&net, &f) {
                 status = Some(s);
+            } else if running {
+                vehicle.on_frame(&f);
+            }
+        }
+        if !running {
+            let timed_out = since_start_s >= args.wait_s;
+            if status.is_some() || timed_out {
+                if status.is_none() {
+                    tracing::warn!(
+                        "no TVGW_STATUS within {} s: starting the maneuver without a gateway",
+                        args.wait_s
+                    );
+                }
+                running = true;
+                started_after_s = Some(since_start_s);
             } else {
-                bus.on_frame(bus_t, &f);
+                continue;
             }
         }
-
-        match phase {
-            Phase::Waiting {
-                ref mut status_since_ns,
-            } => {
-                let now = wake.woke_ns;
-                if status.is_some() && status_since_ns.is_none() {
-                    *status_since_ns = Some(now);
-                }
-                let go = match (*status_since_ns, status) {
-                    (Some(since), Some(s)) => {
-                        s.state != status::STATE_INIT
-                            || (now - since) as f64 * 1e-9 >= args.settle_s
-                    }
-                    _ => {
-                        let timed_out = (now - start_ns) as f64 * 1e-9 >= args.wait_s;
-                        waited_without_status = timed_out;
-                        timed_out
-                    }
-                };
-                if go {
-                    if waited_without_status {
-                        tracing::warn!(
-                            "no TVGW_STATUS within {} s: starting the maneuver without a gateway",
-                            args.wait_s
-                        );
-                    }
-                    started_at_s = Some(bus_t);
-                    phase = Phase::Running;
-                }
+        // Real time: one plant step per tick, more when the loop fell behind.
+        lateness.record(wake.lateness_ns() / 1000);
+        caught_up += wake.skipped;
+        for _ in 0..=wake.skipped {
+            if n > total_steps {
+                break;
             }
-            Phase::Running => {
-                let steps = 1 + wake.skipped;
-                caught_up += wake.skipped;
-                for _ in 0..steps {
-                    if k >= total_steps {
-                        break;
-                    }
-                    let t = k as f64 * step_s;
-                    let torque = bus.torque_commands(bus_t);
-                    controls = scenario.driver.update(t, plant.truth(), step_s);
-                    plant.step(&torque, controls.steer_wheel_rad);
-                    k += 1;
-                    if let Some(c) = &scenario.course {
-                        lane.check(c, &config.vehicle, plant.truth());
-                    }
-                    if k % trace_every == 0 {
-                        let s = status.unwrap_or(GatewayStatus {
-                            state: u8::MAX,
-                            yaw_rate_ref_radps: f64::NAN,
-                            yaw_moment_req_nm: f64::NAN,
-                            rho2_max: f64::NAN,
-                        });
-                        let mut truth = *plant.truth();
-                        truth.t_s = k as f64 * step_s;
-                        rows.push(TraceRow {
-                            t_s: truth.t_s,
-                            truth,
-                            yaw_rate_ref_radps: s.yaw_rate_ref_radps,
-                            yaw_moment_req_nm: s.yaw_moment_req_nm,
-                            rho2_max_est: s.rho2_max,
-                            steer_wheel_rad: controls.steer_wheel_rad,
-                            torque_request_nm: torque,
-                        });
-                    }
-                }
-            }
-        }
-
-        if bus.any_due(bus_t) {
-            let readings = sensors.read(plant.truth(), &controls, mu_reported);
             out.clear();
-            bus.poll(bus_t, &readings, &mut out);
+            vehicle.emit(&mut out);
             for f in &out {
-                if let Err(e) = tx.send(f) {
+                if let Err(e) = bus.send(f) {
                     send_errors += 1;
                     if send_errors <= 10 {
                         tracing::warn!("{e}");
                     }
                 }
             }
+            if n % per_row == 0 {
+                let truth = *vehicle.truth();
+                let steer = vehicle.controls().steer_wheel_rad;
+                let s = status.unwrap_or(GatewayStatus {
+                    state: u8::MAX,
+                    faults: 0,
+                    yaw_rate_ref_radps: f64::NAN,
+                    yaw_moment_req_nm: f64::NAN,
+                    rho2_max: f64::NAN,
+                });
+                let r_ref = if s.yaw_rate_ref_radps.is_finite() {
+                    s.yaw_rate_ref_radps
+                } else {
+                    reference_yaw_rate(&v, truth.u_mps, steer / v.steering_ratio, mu)
+                };
+                rows.push(TraceRow {
+                    t_s: vehicle.time_s(),
+                    truth,
+                    yaw_rate_ref_radps: r_ref,
+                    yaw_moment_req_nm: s.yaw_moment_req_nm,
+                    rho2_max_est: s.rho2_max,
+                    state: s.state,
+                    faults: s.faults,
+                    steer_wheel_rad: steer,
+                    torque_request_nm: vehicle.torque_commands(),
+                });
+            }
+            if n < total_steps {
+                vehicle.advance();
+            }
+            n += 1;
         }
     }
     rx_stop.store(true, Ordering::Relaxed);
@@ -411,37 +363,30 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
 
-    let c = bus.counters();
-    let peak_beta = rows
-        .iter()
-        .map(|r| r.truth.beta_rad.abs())
-        .fold(0.0, f64::max);
-    let lat = Percentiles::from(&lateness);
+    let c = vehicle.bus_counters();
+    let lanes = vehicle.scenario().course.as_ref().map(|_| *vehicle.lanes());
+    let summary = Summary::of(&rows, lanes);
     eprintln!(
-        "sim-ecu: {} {:.2} s simulated (started {}); frames sent {}, send errors {}; torque frames \
-         accepted {}, rejected crc {} counter {}; rx dropped {rx_dropped}; steps caught up {caught_up}; \
-         step wake-up lateness {lat}; peak |beta| {:.2} deg",
-        scenario.name.as_str(),
-        k as f64 * step_s,
-        match started_at_s {
-            Some(t) if waited_without_status => format!("after {t:.2} s without a gateway"),
-            Some(t) => format!("{t:.2} s after start, gateway state {}", status.map_or(u8::MAX, |s| s.state)),
-            None => "never".into(),
+        "sim-ecu: {} {:.3} s in real time ({}); {}",
+        name.as_str(),
+        vehicle.time_s(),
+        match started_after_s {
+            Some(t) if status.is_some() =>
+                format!("started {t:.2} s after the first status frame wait began"),
+            Some(t) => format!("started after {t:.2} s without a gateway"),
+            None => "never started".into(),
         },
+        summary.line()
+    );
+    eprintln!(
+        "sim-ecu: frames sent {}, send errors {send_errors}; torque frames accepted {}, rejected \
+         crc {} counter {}; rx queue drops {rx_dropped}; plant steps caught up {caught_up}; step \
+         wake-up lateness {}",
         c.sent,
-        send_errors,
         c.accepted,
         c.rejected_crc,
         c.rejected_counter,
-        peak_beta.to_degrees()
+        Percentiles::from(&lateness)
     );
-    if let Some(course) = &scenario.course {
-        let _ = course;
-        eprintln!(
-            "sim-ecu: lanes {}: worst excursion {:.3} m",
-            if lane.in_lanes() { "kept" } else { "NOT kept" },
-            lane.worst_excursion_m
-        );
-    }
     Ok(ExitCode::SUCCESS)
 }
