@@ -217,6 +217,29 @@ fn unhex(s: &str) -> Vec<u8> {
         .collect()
 }
 
+/// Run `tests/cantools/diff.py` with one JSON request; its JSON reply.
+fn cantools(request: &Value, what: &Path) -> Value {
+    let mut child = Command::new("python3")
+        .arg(root().join("tests/cantools/diff.py"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 starts");
+    let body = serde_json::to_vec(request).unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let writer = std::thread::spawn(move || stdin.write_all(&body));
+    let output = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    assert!(
+        output.status.success(),
+        "cantools run failed for {}:\n{}",
+        what.display(),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
 fn run_dbc(path: &Path, seed: u64) -> Tally {
     let text = std::fs::read_to_string(path).unwrap();
     let net = Network::parse(&text, &path.display().to_string()).unwrap();
@@ -239,25 +262,7 @@ fn run_dbc(path: &Path, seed: u64) -> Tally {
         "encode_per_message": CANTOOLS_ENCODED_PER_MESSAGE,
         "seed": seed,
     });
-    let mut child = Command::new("python3")
-        .arg(root().join("tests/cantools/diff.py"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("python3 starts");
-    let body = serde_json::to_vec(&request).unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let writer = std::thread::spawn(move || stdin.write_all(&body));
-    let output = child.wait_with_output().unwrap();
-    writer.join().unwrap().unwrap();
-    assert!(
-        output.status.success(),
-        "cantools run failed for {}:\n{}",
-        path.display(),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let reply: Value = serde_json::from_slice(&output.stdout).unwrap();
+    let reply = cantools(&request, path);
     let warnings = reply["warnings"].as_array().unwrap();
     assert!(
         warnings.is_empty(),
@@ -344,5 +349,33 @@ fn fixtures_agree_with_cantools() {
     for (k, p) in names.iter().enumerate() {
         let t = run_dbc(p, 100 + k as u64);
         assert!(t.frames > 1000, "{}: {t:?}", p.display());
+    }
+}
+
+#[test]
+fn broken_dbcs_are_rejected_by_both() {
+    if !cantools_available() {
+        return;
+    }
+    let mut names: Vec<PathBuf> = std::fs::read_dir(root().join("tests/fixtures/invalid"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "dbc"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 4, "{names:?}");
+    for p in &names {
+        let file = p.display().to_string();
+        let ours = Network::from_file(p).expect_err(&file).to_string();
+        assert!(
+            ours.contains(&file) && ours.contains("message ") && ours.contains("signal "),
+            "{ours}"
+        );
+        let theirs = cantools(&json!({"dbc": p, "load_only": true}), p);
+        assert_eq!(
+            theirs["loaded"], false,
+            "{file}: cantools loads it, tvgw says: {ours}"
+        );
+        eprintln!("{file}: tvgw: {ours}; cantools: {}", theirs["error"]);
     }
 }

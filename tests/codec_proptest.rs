@@ -183,3 +183,43 @@ fn bit_mask(d: &SigDef) -> u64 {
     }
     mask
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// A damaged DBC is an error or a network, never a panic; whatever compiles decodes
+    /// arbitrary payloads without panicking.
+    #[test]
+    fn damaged_dbc_never_panics(
+        edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6),
+        payload in any::<[u8; 8]>(),
+    ) {
+        let mut bytes = tvgw::can::dbc::EMBEDDED_DBC.as_bytes().to_vec();
+        for (pos, b) in edits {
+            let i = pos % bytes.len();
+            // Printable replacements keep most edits inside the grammar's reach.
+            const ALPHABET: &[u8] = b" 0123456789|@+-()[],.:;\"xMm_";
+            bytes[i] = ALPHABET[usize::from(b) % ALPHABET.len()];
+        }
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok(net) = Network::parse(&text, "damaged.dbc") {
+            for m in &net.messages {
+                let mut out = vec![0.0; m.signals.len()];
+                let _ = m.decode(&payload[..m.len.min(8)], &mut out);
+                let mut data = [0u8; 8];
+                let _ = m.encode(&out, &mut data);
+            }
+        }
+    }
+
+    /// Any text is a record or an error, never a panic; records print and parse back.
+    #[test]
+    fn candump_lines_never_panic(line in "\\PC{0,60}", frame in "[0-9A-Fa-f#R._]{0,30}") {
+        let _ = line.parse::<tvgw::can::candump::Record>();
+        let text = format!("(12.000001) vcan0 {frame}");
+        if let Ok(r) = text.parse::<tvgw::can::candump::Record>() {
+            let back: tvgw::can::candump::Record = r.to_string().parse().unwrap();
+            prop_assert_eq!(back, r);
+        }
+    }
+}

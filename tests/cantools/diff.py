@@ -8,6 +8,8 @@ and writes a JSON reply on stdout:
      "warnings": [TEXT, ...],                  # everything cantools warned or logged while loading
      "decoded": [{"signals": {NAME: VALUE}} | {"error": TEXT}, ...],   # one per request frame
      "encoded": [{"msg": NAME, "data": HEX, "values": {NAME: VALUE}}, ...]}
+With {"dbc": PATH, "load_only": true} it only loads the DBC and replies
+    {"cantools": VERSION, "loaded": BOOL, "error": TEXT}.
 The DBC is loaded in strict mode (overlapping or out-of-frame signals are errors). Values are
 physical (scaling applied, no value-table labels). Non-finite floats are sent as the strings
 "nan", "inf", "-inf" because JSON has no such numbers. Encoded frames come from random physical
@@ -77,6 +79,15 @@ def branch_values(msg, tree, rng, values):
 
 def main():
     req = json.load(sys.stdin)
+    if req.get("load_only"):
+        try:
+            cantools.database.load_file(req["dbc"], strict=True)
+            reply = {"loaded": True, "error": ""}
+        except Exception as e:  # noqa: BLE001 - the Rust side checks that it failed
+            reply = {"loaded": False, "error": str(e)}
+        reply["cantools"] = cantools.__version__
+        json.dump(reply, sys.stdout)
+        return
     log = io.StringIO()
     handler = logging.StreamHandler(log)
     handler.setLevel(logging.WARNING)
