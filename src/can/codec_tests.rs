@@ -282,3 +282,45 @@ fn write_raw_touches_only_its_bits() {
     assert_eq!(m.raw(&data, c), Some(9));
     assert!(!m.write_raw(&mut data[..4], c, 1));
 }
+
+const EXT_MUX: &str = r#"
+BO_ 2566844926 EXT_MUX: 8 A
+ SG_ MODE M : 0|4@1+ (1,0) [0|15] "" B
+ SG_ SUB m1M : 4|4@1+ (1,0) [0|15] "" B
+ SG_ X m2 : 8|8@1+ (1,0) [0|255] "" B
+ SG_ Z m3 : 24|8@1+ (1,0) [0|0] "" B
+
+SG_MUL_VAL_ 2566844926 SUB MODE 1-1;
+SG_MUL_VAL_ 2566844926 X MODE 2-4, 6-6;
+SG_MUL_VAL_ 2566844926 Z SUB 3-5;
+"#;
+
+#[test]
+fn nested_multiplexing_decodes_and_encodes_each_level() {
+    let net = net(EXT_MUX).unwrap();
+    let m = &net.messages[0];
+    let mut out = [0.0; 4];
+    m.decode(&[0x41, 0, 0, 9, 0, 0, 0, 0], &mut out).unwrap();
+    assert_eq!((out[0], out[1], out[3]), (1.0, 4.0, 9.0));
+    assert!(out[2].is_nan());
+    m.decode(&[0x21, 7, 0, 9, 0, 0, 0, 0], &mut out).unwrap();
+    assert_eq!(out[1], 2.0);
+    assert!(out[3].is_nan(), "SUB = 2 does not select Z");
+    m.decode(&[0x46, 7, 0, 9, 0, 0, 0, 0], &mut out).unwrap();
+    assert_eq!(out[2], 7.0);
+    assert!(
+        out[1].is_nan() && out[3].is_nan(),
+        "MODE = 6 selects neither SUB nor Z"
+    );
+    // MODE 2 deselects SUB and with it Z, even though SUB's value would select Z.
+    let mut data = [0u8; 8];
+    let r = m.encode(&[2.0, 4.0, 5.0, 9.0], &mut data).unwrap();
+    assert_eq!(r.skipped, 2);
+    assert_eq!(data, [0x02, 5, 0, 0, 0, 0, 0, 0]);
+    let r = m.encode(&[1.0, 4.0, 5.0, 9.0], &mut data).unwrap();
+    assert_eq!(r.skipped, 1);
+    assert_eq!(data, [0x41, 0, 0, 9, 0, 0, 0, 0]);
+    assert!(m
+        .encode(&[f64::NAN, 4.0, f64::NAN, f64::NAN], &mut data)
+        .is_err());
+}

@@ -217,31 +217,8 @@ impl Message {
         let (mut le, mut be) = (0u64, 0u64);
         for &i in &self.order {
             let s = &self.signals[i];
-            if let Multiplex::Multiplexed {
-                switch,
-                values: sel,
-            } = &s.multiplex
-            {
-                let sw = &self.signals[*switch];
-                let v = values[*switch];
-                if v.is_nan() {
-                    if values[i].is_nan() {
-                        report.skipped += 1;
-                        continue;
-                    }
-                    return Err(EncodeError::MultiplexorUnset {
-                        id: self.id,
-                        signal: *switch,
-                    });
-                }
-                let (r, _) = sw.to_raw(v);
-                if !sel.iter().any(|&(lo, hi)| r >= lo && r <= hi) {
-                    report.skipped += 1;
-                    continue;
-                }
-            }
             let v = values[i];
-            if v.is_nan() {
+            if v.is_nan() || !self.selected(i, values)? {
                 report.skipped += 1;
                 continue;
             }
@@ -254,6 +231,30 @@ impl Message {
         }
         signal::merge(le, be, &mut out[..self.len]);
         Ok(report)
+    }
+
+    /// Whether the multiplexors in `values` select signal `i` (every level of the chain).
+    fn selected(&self, i: usize, values: &[f64]) -> Result<bool, EncodeError> {
+        let mut k = i;
+        while let Multiplex::Multiplexed {
+            switch,
+            values: sel,
+        } = &self.signals[k].multiplex
+        {
+            let v = values[*switch];
+            if v.is_nan() {
+                return Err(EncodeError::MultiplexorUnset {
+                    id: self.id,
+                    signal: *switch,
+                });
+            }
+            let (r, _) = self.signals[*switch].to_raw(v);
+            if !sel.iter().any(|&(lo, hi)| r >= lo && r <= hi) {
+                return Ok(false);
+            }
+            k = *switch;
+        }
+        Ok(true)
     }
 
     /// Overwrite the raw bits of signal `i` in `data` (E2E counter and checksum). Returns
