@@ -186,6 +186,11 @@ fn multiplexed_float_and_long_signals() {
     let m = &net.messages[net.message_by_name("MUXED").unwrap()];
     assert!(m.extended);
     assert_eq!(m.id, 0x0CFE_6CFE);
+    assert_eq!(net.message_index(0x0CFE_6CFE, true), Some(0));
+    assert_eq!(net.message_index(0x0CFE_6CFE, false), None);
+    assert_eq!(net.message_index(300, false), Some(1));
+    assert_eq!(net.message_index(300, true), None);
+    assert_eq!(net.message_index(5000, false), None);
     assert_eq!(m.signals[0].label(1), Some("PRESSURE"));
     assert_eq!(m.signals[5].value_type, ValueType::Float32);
     let mut out = [0.0; 6];

@@ -277,6 +277,9 @@ impl Message {
     }
 }
 
+/// Marks an 11-bit identifier without a message.
+const NO_MESSAGE: u16 = u16::MAX;
+
 /// A compiled network: every message of a DBC.
 #[derive(Clone, Debug)]
 pub struct Network {
@@ -286,7 +289,11 @@ pub struct Network {
     pub nodes: Vec<String>,
     /// Where the DBC came from (file name), for messages.
     pub source: String,
-    by_id: HashMap<(u32, bool), usize>,
+    /// Message index per 11-bit identifier (`NO_MESSAGE` where none): one load per lookup on
+    /// the receive path.
+    by_std_id: Box<[u16; 2048]>,
+    /// Extended identifiers, sorted, for a binary search.
+    by_ext_id: Vec<(u32, usize)>,
     by_name: HashMap<String, usize>,
 }
 
@@ -327,7 +334,15 @@ impl Network {
 
     /// Index of the message with this identifier.
     pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
-        self.by_id.get(&(id, extended)).copied()
+        if extended {
+            self.by_ext_id
+                .binary_search_by_key(&id, |&(k, _)| k)
+                .ok()
+                .map(|p| self.by_ext_id[p].1)
+        } else {
+            let i = *self.by_std_id.get(usize::try_from(id).ok()?)?;
+            (i != NO_MESSAGE).then_some(usize::from(i))
+        }
     }
 
     /// Index of the message called `name`.
@@ -343,6 +358,16 @@ impl Network {
     ) -> Result<Network, DbcError> {
         let mut by_id = HashMap::new();
         let mut by_name = HashMap::new();
+        if messages.len() >= usize::from(NO_MESSAGE) {
+            return Err(DbcError::Parse {
+                file: source.to_string(),
+                detail: format!(
+                    "{} messages: at most {} are supported",
+                    messages.len(),
+                    NO_MESSAGE - 1
+                ),
+            });
+        }
         for (i, m) in messages.iter().enumerate() {
             if by_id.insert((m.id, m.extended), i).is_some() {
                 return Err(DbcError::Message {
@@ -359,11 +384,22 @@ impl Network {
                 });
             }
         }
+        let mut by_std_id = Box::new([NO_MESSAGE; 2048]);
+        let mut by_ext_id = Vec::new();
+        for (&(id, extended), &i) in &by_id {
+            if extended {
+                by_ext_id.push((id, i));
+            } else if let Some(slot) = by_std_id.get_mut(id as usize) {
+                *slot = i as u16;
+            }
+        }
+        by_ext_id.sort_unstable();
         Ok(Network {
             messages,
             nodes,
             source: source.to_string(),
-            by_id,
+            by_std_id,
+            by_ext_id,
             by_name,
         })
     }

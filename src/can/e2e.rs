@@ -79,14 +79,13 @@ fn layout(msg: &Message) -> Result<(usize, usize, usize), E2eError> {
 /// The CRC of a frame of `msg`: identifier low byte, then `data[..len]` without the CHECKSUM
 /// byte. `data` must hold at least `msg.len` bytes.
 pub fn frame_crc(msg: &Message, checksum_byte: usize, data: &[u8]) -> u8 {
-    let id_low = (msg.id & 0xFF) as u8;
-    let payload = data
-        .iter()
-        .take(msg.len)
-        .enumerate()
-        .filter(|(i, _)| *i != checksum_byte)
-        .map(|(_, b)| *b);
-    crc8_sae_j1850(std::iter::once(id_low).chain(payload))
+    let mut crc = CRC_TABLE[usize::from(0xFF ^ (msg.id & 0xFF) as u8)];
+    for (i, &b) in data.iter().take(msg.len).enumerate() {
+        if i != checksum_byte {
+            crc = CRC_TABLE[usize::from(crc ^ b)];
+        }
+    }
+    crc ^ 0xFF
 }
 
 /// Write `counter` (mod 16) into COUNTER, then the CRC into CHECKSUM. Call after
@@ -199,6 +198,18 @@ mod tests {
         protect(fl, 3, &mut data).unwrap();
         assert!(verify(fl, &data).is_ok());
         assert!(verify(fr, &data).is_err());
+    }
+
+    #[test]
+    fn torque_request_frame_vector() {
+        // MOTOR_TORQUE_REQ_FL (0x0A0): 1000.0 Nm (raw 0x2710), COUNTER 3; CRC over
+        // A0 10 27 00 00 00 00 03 computed independently: 0x03.
+        let net = Network::embedded();
+        let m = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
+        let mut data = [0u8; 8];
+        m.encode(&[1000.0, f64::NAN, f64::NAN], &mut data).unwrap();
+        protect(m, 3, &mut data).unwrap();
+        assert_eq!(data, [0x10, 0x27, 0, 0, 0, 0, 0x03, 0x03]);
     }
 
     #[test]
