@@ -2,7 +2,7 @@
 //!
 //! A binding names a message and a signal and how a DBC value becomes SI:
 //! `si = dbc_value * scale`. `scale` may be written in the map; when it is not, it follows from
-//! the DBC signal's unit (`deg` -> rad: pi/180, `deg/s`, `rpm`, `g`, `km/h`, ...), and a unit
+//! the DBC signal's unit (`deg` -> rad: pi/180, `deg/s`, `rpm`, `g`, `kNm`, ...), and a unit
 //! that does not fit the logical signal's quantity is an error. Loading a map against a
 //! network checks every binding, so the same binary serves another vehicle's DBC by changing
 //! only the map.
