@@ -1,7 +1,8 @@
 //! Differential test of the DBC codec against cantools (an independent Python implementation).
 //!
 //! For `dbc/tvgw.dbc` and the fixtures in `tests/fixtures/` (Motorola, signed, float, signals
-//! over 32 bits, simple and extended multiplexing, extended identifiers, short messages):
+//! over 32 bits, simple and extended multiplexing, extended identifiers, short messages, a
+//! Vector-style file with attributes, value tables and signal groups):
 //! * thousands of random payloads, and frames encoded by tvgw from random values, are decoded
 //!   by both; every signal agrees (exactly for integers, relative difference < 1e-9 else), and
 //!   both agree on which multiplexed signals a frame carries;
