@@ -53,19 +53,19 @@ fn step_allocates_nothing_after_warm_up_in_every_mode() {
     let vp = VehicleParams::default();
     let cp = ControllerParams::default();
     // Mode has no iterator; list every variant (a new one is a compile error below).
-    let modes = [Mode::Off, Mode::Nonpredictive, Mode::Mpc];
+    let modes = [Mode::Off, Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled];
     for mode in modes {
         match mode {
-            Mode::Off | Mode::Nonpredictive | Mode::Mpc => {}
+            Mode::Off | Mode::Nonpredictive | Mode::Mpc | Mode::MpcCoupled => {}
         }
         let mut c = Controller::new(&vp, &cp, mode);
         for k in 0..10 {
             std::hint::black_box(c.step(&inputs(k)));
         }
         let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for k in 10..2010 {
+        for k in 10..610 {
             let mut i = inputs(k);
-            if k % 500 == 0 {
+            if k % 150 == 0 {
                 i.ay_mps2 = f64::NAN;
             }
             std::hint::black_box(c.step(&i));

@@ -42,7 +42,7 @@ fn off_sends_the_drivers_even_split() {
 #[test]
 fn understeer_gets_a_ccw_moment_at_the_drivers_total() {
     // Yawing less than r_d to the left: the right wheels drive, the left wheels brake.
-    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+    for mode in [Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled] {
         let mut c = controller(mode);
         let mut out = c.step(&cornering(400.0));
         for _ in 0..40 {

@@ -197,6 +197,18 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
             mu: Some(mu),
         };
         let out = c.step(&inputs);
+        if mode == Mode::MpcCoupled && k % 25 == 0 && c.coupled_mpc().lq.n > 0 {
+            // The Riccati solve of this real cycle's coupled QP against a dense solve.
+            let lq = &c.coupled_mpc().lq;
+            let (h, g) = lq.to_dense();
+            let x = h.cholesky().expect("convex").solve(&(-g));
+            let mut err = 0.0f64;
+            for i in 0..x.len() {
+                err = err.max((lq.u[i / 4][i % 4] - x[i]).abs());
+            }
+            let rel = err / x.amax().max(1e-300);
+            run.max_solver_rel_err = run.max_solver_rel_err.max(rel);
+        }
         if mode == Mode::Mpc && k % 25 == 0 && c.mpc_system().n > 0 {
             // The O(N) solve of this real cycle's Eq 19 against a dense Cholesky.
             let sys = c.mpc_system();
@@ -325,7 +337,7 @@ fn estimator_forces_and_loads_match_the_plant_in_a_steady_turn() {
 fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
     // Paper Table 3: 80 km/h, mu 0.9, 45 deg at the steering wheel.
     let off = step_steer(Mode::Off, 80.0, 0.9, 45.0, 4.0);
-    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+    for mode in [Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled] {
         let run = step_steer(mode, 80.0, 0.9, 45.0, 4.0);
         eprintln!(
             "{mode:?}: r {:.4} r_d {:.4} rms {:.4} (off {:.4} r {:.4}) beta {:.2} deg rho2 {:.3}",
@@ -338,10 +350,16 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
             run.peak_rho2
         );
         // Stable, and at the end closer to r_d than the passive car (Table 4's P = 15000 is
-        // slow, so the transient is not faster than the passive car's: see the MPC notes).
+        // slow, so the transient is not faster than the passive car's). The coupled mode's
+        // penalty acts on the total force from rho of about 0.8, and trades part of the
+        // steady yaw-rate error for tire capacity.
         let err = (run.final_r - run.final_rd).abs();
         let off_err = (off.final_r - off.final_rd).abs();
-        assert!(err < 0.5 * off_err, "{mode:?}: {err} vs passive {off_err}");
+        let share = if mode == Mode::MpcCoupled { 0.9 } else { 0.5 };
+        assert!(
+            err < share * off_err,
+            "{mode:?}: {err} vs passive {off_err}"
+        );
         assert!(run.rms_yaw_err < 0.03, "{mode:?}");
         assert!(run.peak_beta < 3f64.to_radians(), "{mode:?}");
         // Torque vectoring redistributes: the sum stays at the driver's zero.

@@ -51,7 +51,12 @@ fn cycle() -> impl Strategy<Value = Inputs> {
 }
 
 fn mode() -> impl Strategy<Value = Mode> {
-    prop_oneof![Just(Mode::Off), Just(Mode::Nonpredictive), Just(Mode::Mpc)]
+    prop_oneof![
+        Just(Mode::Off),
+        Just(Mode::Nonpredictive),
+        Just(Mode::Mpc),
+        Just(Mode::MpcCoupled)
+    ]
 }
 
 proptest! {

@@ -6,6 +6,7 @@ use nalgebra::{Vector3, Vector4};
 
 use super::allocation::{nonpredictive_df, Weights};
 use super::block_solver::BlockTridiagonal;
+use super::coupled::{CoupledMpc, CycleData};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
@@ -47,6 +48,10 @@ pub struct Controller {
     df_prev: Vector4<f64>,
     prediction: Prediction,
     system: BlockTridiagonal<4>,
+    /// The coupled MPC's workspace (boxed once at construction: it is large).
+    coupled: Box<CoupledMpc>,
+    /// [s] motor time constant (the coupled MPC's free prediction).
+    motor_tau_s: f64,
     status: ControllerStatus,
     initialised: bool,
 }
@@ -80,6 +85,8 @@ impl Controller {
             df_prev: Vector4::zeros(),
             prediction: Prediction::default(),
             system: BlockTridiagonal::default(),
+            coupled: Box::default(),
+            motor_tau_s: vehicle.motor_time_constant_s,
             status: ControllerStatus::default(),
             initialised: false,
         }
@@ -111,6 +118,11 @@ impl Controller {
         &self.prediction
     }
 
+    /// The coupled MPC's last problem, free prediction and plan (mpc-coupled mode).
+    pub fn coupled_mpc(&self) -> &CoupledMpc {
+        &self.coupled
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
@@ -121,6 +133,7 @@ impl Controller {
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.df_prev = Vector4::zeros();
+        self.coupled.clear_plan();
         if self.initialised {
             let sum: f64 = self.output.command().iter().sum();
             self.output.set_accumulator([sum / 4.0; 4]);
@@ -160,6 +173,7 @@ impl Controller {
             self.status.nonfinite_inputs += 1;
             self.estimator.reset();
             self.df_prev = Vector4::zeros();
+            self.coupled.clear_plan();
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
@@ -168,6 +182,7 @@ impl Controller {
             self.status.nonfinite_resets += 1;
             self.estimator.reset();
             self.df_prev = Vector4::zeros();
+            self.coupled.clear_plan();
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
@@ -221,12 +236,29 @@ impl Controller {
                     &self.df_prev,
                 ))
             }
+            Mode::MpcCoupled => {
+                let r = g.wheel_radius_m;
+                let acc = self.output.accumulator();
+                let fx_command = [acc[0] / r, acc[1] / r, acc[2] / r, acc[3] / r];
+                let cy = CycleData {
+                    geom: &g,
+                    params: &self.params,
+                    weights: &self.weights,
+                    est: &est,
+                    targets: &targets,
+                    fx_command: &fx_command,
+                    motor_tau_s: self.motor_tau_s,
+                    df0: &self.df_prev,
+                };
+                Some(self.coupled.solve(&cy))
+            }
         };
 
         let target = match df {
             // No yaw control this cycle: the driver's even split.
             None => {
                 self.df_prev = Vector4::zeros();
+                self.coupled.clear_plan();
                 even
             }
             Some(Some(df)) if df.iter().all(|x| x.is_finite()) => {
@@ -251,6 +283,7 @@ impl Controller {
             Some(_) => {
                 self.status.nonfinite_resets += 1;
                 self.df_prev = Vector4::zeros();
+                self.coupled.clear_plan();
                 even
             }
         };

@@ -13,6 +13,8 @@
 //! * [`prediction`]: the MPC's prediction model (Eq 11-16);
 //! * [`mpc`]: Eq 10 / Eq 19 assembled and solved;
 //! * [`block_solver`]: the O(N) block-tridiagonal Cholesky;
+//! * [`coupled`]: the coupled MPC (beyond the paper) as an LQ problem;
+//! * [`riccati`]: its O(N) Riccati solver;
 //! * [`output`]: torque accumulation (Eq 9), motor limits, the torque sum;
 //! * [`controller`]: the [`Controller`] that runs them in order.
 //!
@@ -29,6 +31,7 @@ use serde::{Deserialize, Serialize};
 pub mod allocation;
 pub mod block_solver;
 pub mod controller;
+pub mod coupled;
 pub mod estimator;
 pub mod model;
 pub mod mpc;
@@ -36,6 +39,7 @@ pub mod output;
 pub mod params;
 pub mod prediction;
 pub mod reference;
+pub mod riccati;
 
 pub use controller::{Controller, ControllerStatus};
 pub use estimator::Estimate;
@@ -97,4 +101,8 @@ pub enum Mode {
     /// The paper's closed-form MPC, Eq 19.
     #[default]
     Mpc,
+    /// Beyond the paper: a closed-form MPC whose predictions include the effect of its own
+    /// earlier moves (yaw dynamics of Eq 16, lateral force rates of Eq 14, motor lag),
+    /// solved in O(N) by a Riccati recursion.
+    MpcCoupled,
 }

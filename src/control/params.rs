@@ -57,6 +57,19 @@ pub struct ControllerParams {
     /// [m/s2/sqrt(s)] random-walk intensity of the accelerometer biases the estimator tracks
     /// (bias variance grows by its square per second). Default 0.02.
     pub accel_bias_walk: f64,
+    /// [-] `mpc-coupled` only: how much of the effect of the earlier moves dF_1..dF_(k-1)
+    /// the predictions include, 0..=1 (1: all of it; 0: none, the paper's Eq 19).
+    pub coupling: f64,
+    /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty. The default makes it act
+    /// where it should against Wdf = 80: w = 800 (rho^2)^12 is 3.8 at rho = 0.8 (5 % of
+    /// Wdf), 64 at rho = 0.9 (about Wdf) and 800 at rho = 1 (10 Wdf, the tire's share of a
+    /// correction falls to about a tenth).
+    pub coupled_penalty_gain: f64,
+    /// [-] `mpc-coupled` only: exponent n of the tire-capacity penalty (see above).
+    pub coupled_penalty_exponent: u32,
+    /// `mpc-coupled` only: the free prediction lets the tire forces approach the torque
+    /// command with the motors' first-order lag (`vehicle.motor_time_constant_s`).
+    pub coupled_motor_lag: bool,
     /// [Hz] cut-off of the low-pass filter on wheel and yaw accelerations (numerical
     /// derivatives of noisy speeds) used by the force estimate. Default 15 Hz.
     pub derivative_cutoff_hz: f64,
@@ -83,6 +96,10 @@ impl Default for ControllerParams {
             lateral_model_noise_mps2: 0.5,
             accel_bias_walk: 0.02,
             derivative_cutoff_hz: 15.0,
+            coupling: 1.0,
+            coupled_penalty_gain: 800.0,
+            coupled_penalty_exponent: 12,
+            coupled_motor_lag: true,
         }
     }
 }
@@ -117,6 +134,21 @@ impl ControllerParams {
             });
         }
         require_non_negative("controller.smoothness_weight", self.smoothness_weight)?;
+        if !(0.0..=1.0).contains(&self.coupling) {
+            return Err(ParamError {
+                field: "controller.coupling".into(),
+                value: self.coupling,
+                reason: "must be a number from 0 to 1",
+            });
+        }
+        require_non_negative("controller.coupled_penalty_gain", self.coupled_penalty_gain)?;
+        if self.coupled_penalty_exponent > 32 {
+            return Err(ParamError {
+                field: "controller.coupled_penalty_exponent".into(),
+                value: f64::from(self.coupled_penalty_exponent),
+                reason: "must be an integer from 0 to 32",
+            });
+        }
         if self.horizon == 0 || self.horizon > MAX_HORIZON {
             return Err(ParamError {
                 field: "controller.horizon".into(),

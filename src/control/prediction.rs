@@ -39,6 +39,8 @@ pub struct Prediction {
     pub wf: [Vector4<f64>; MAX_HORIZON],
     /// [-] predicted rho^2 per wheel (Eq 6).
     pub rho2: [Vector4<f64>; MAX_HORIZON],
+    /// [N] predicted lateral tire forces Fy_k.
+    pub fy: [Vector4<f64>; MAX_HORIZON],
     /// [rad/s] predicted yaw rate r_k.
     pub r: [f64; MAX_HORIZON],
 }
@@ -51,6 +53,7 @@ impl Default for Prediction {
             f: [Vector4::zeros(); MAX_HORIZON],
             wf: [Vector4::zeros(); MAX_HORIZON],
             rho2: [Vector4::zeros(); MAX_HORIZON],
+            fy: [Vector4::zeros(); MAX_HORIZON],
             r: [0.0; MAX_HORIZON],
         }
     }
@@ -84,17 +87,33 @@ pub fn predict(
     t: &Targets,
     out: &mut Prediction,
 ) {
+    predict_lagged(g, p, est, t, &est.fx_n, 1.0, out);
+}
+
+/// As [`predict`], but the longitudinal forces approach `fx_command` [N] (the torque
+/// command over Reff) with a first-order motor lag: Fx_k = Fx_cmd + (Fx_est - Fx_cmd)
+/// lag^(k-1), `lag` = exp(-Ts / tau) (1 holds the estimate, as the paper does).
+pub fn predict_lagged(
+    g: &Geometry,
+    p: &ControllerParams,
+    est: &Estimate,
+    t: &Targets,
+    fx_command: &[f64; 4],
+    lag: f64,
+    out: &mut Prediction,
+) {
     let n = p.horizon.min(MAX_HORIZON);
     out.n = n;
     let delta = est.delta_rad;
     let (u, v) = (est.u_mps, est.v_mps);
     let mux = est.mu * p.mu_x_scale;
     let muy = est.mu * p.mu_y_scale;
-    let fx = est.fx_n;
+    let mut fx = est.fx_n;
     let mut fy = est.fy_n;
     let mut r = est.yaw_rate_radps;
     for k in 0..n {
         let cg = g.cg_forces(delta, &fx, &fy);
+        out.fy[k] = Vector4::from(fy);
         let gz_ref = p.yaw_gain * (t.yaw_rate_ref - r);
         out.e[k] = Vector3::new(t.fx - cg.x, t.fy - cg.y, gz_ref - cg.z);
         out.f[k] = Vector4::from(fx);
@@ -110,6 +129,9 @@ pub fn predict(
             fy[i] += p.sample_time_s * sens[i] * rdot;
         }
         r += p.sample_time_s * rdot;
+        for i in 0..4 {
+            fx[i] = fx_command[i] + (fx[i] - fx_command[i]) * lag;
+        }
     }
 }
 

@@ -1,0 +1,350 @@
+//! Beyond the paper: a closed-form MPC whose predictions include its own earlier moves.
+//!
+//! Eq 19 predicts E_k as if dF_1..dF_(k-1) had no effect; here the move dF_k stays on the
+//! torque command (the command accumulates), so at step k the tire forces carry the command
+//! offset c_k = kappa c_(k-1) + dF_k (c_0 = 0), and the direct yaw moment a' c_k (a: Af's Gz
+//! row) changes the yaw rate (Eq 16), which changes the lateral forces (Eq 14, the same
+//! sensitivities as the free prediction, frozen at the current state) and the demand Gz*
+//! (Eq 17). Linearised about the free prediction of [`super::prediction`]:
+//!
+//! ```text
+//!   dr_(k+1) = phi dr_k + kappa beta a' c_k,  phi = 1 + Ts d / Iz,  beta = Ts / Iz
+//!   d = sum_i lever_i dFy_i/dr   (yaw damping of the lateral forces, Nm/(rad/s), < 0)
+//!   e_k = E_k - Af c_k - h dr_k,  h = kappa (dFx_CG/dr, dFy_CG/dr, d + P)
+//! ```
+//!
+//! with the stage cost of Eq 10 written on these predictions:
+//! e_k' WE e_k + dF_k' Wdf dF_k + (F_k + c_k)' WF_k (F_k + c_k) + (dF_k - dF_(k-1))' Ws (..).
+//! WF_k stays an analytic, state-dependent quadratic weight (no inequality constraints),
+//! evaluated at the predicted forces: the free prediction plus the previous cycle's plan
+//! (shifted by one step). The problem is an unconstrained LQ problem with state
+//! x_k = (c_(k-1), dr_k, dF_(k-1)) (9) and input dF_k (4), solved in O(N) by the Riccati
+//! recursion of [`super::riccati`]. kappa = 0 removes every coupling and gives Eq 19 exactly
+//! (same boundary terms: dF_0 the previous move, Ws once in the last stage).
+
+use nalgebra::{SMatrix, SVector, Vector3, Vector4};
+
+use super::allocation::{penalty_weight, rho2, Weights};
+use super::estimator::Estimate;
+use super::model::Geometry;
+use super::params::{ControllerParams, MAX_HORIZON};
+use super::prediction::{lateral_force_sensitivity, predict_lagged, Prediction, Targets};
+use super::riccati::Lq;
+
+/// State dimension: c (4), dr (1), previous move (4).
+pub const NX: usize = 9;
+/// Input dimension: dF (4).
+pub const NU: usize = 4;
+
+/// The coupled MPC's workspace and its plan from the previous cycle.
+#[derive(Clone, Debug)]
+pub struct CoupledMpc {
+    /// The LQ problem of the last cycle (for verification against a dense solve).
+    pub lq: Lq<NX, NU>,
+    /// The free prediction of the last cycle.
+    pub prediction: Prediction,
+    /// [N] planned command offsets c_k for this cycle's steps (the last plan, shifted).
+    plan_c: [Vector4<f64>; MAX_HORIZON],
+    /// [rad/s] planned yaw-rate changes dr_k.
+    plan_dr: [f64; MAX_HORIZON],
+    /// [-] predicted rho^2 per step and wheel at the planned forces (last cycle).
+    pub rho2: [Vector4<f64>; MAX_HORIZON],
+}
+
+impl Default for CoupledMpc {
+    fn default() -> Self {
+        Self {
+            lq: Lq::default(),
+            prediction: Prediction::default(),
+            plan_c: [Vector4::zeros(); MAX_HORIZON],
+            plan_dr: [0.0; MAX_HORIZON],
+            rho2: [Vector4::zeros(); MAX_HORIZON],
+        }
+    }
+}
+
+/// Everything the coupled MPC needs from the controller in one cycle.
+pub struct CycleData<'a> {
+    /// Vehicle constants.
+    pub geom: &'a Geometry,
+    /// Controller parameters.
+    pub params: &'a ControllerParams,
+    /// WE and Wdf.
+    pub weights: &'a Weights,
+    /// This cycle's estimate.
+    pub est: &'a Estimate,
+    /// The targets (Fx*, Fy*, r_d).
+    pub targets: &'a Targets,
+    /// [N] the torque command over Reff per wheel (what the forces converge to).
+    pub fx_command: &'a [f64; 4],
+    /// [s] motor time constant (for the free prediction's lag).
+    pub motor_tau_s: f64,
+    /// [N] dF_0, the previous cycle's applied move.
+    pub df0: &'a Vector4<f64>,
+}
+
+impl CoupledMpc {
+    /// Forget the plan (after a reset or a cycle without control).
+    pub fn clear_plan(&mut self) {
+        self.plan_c = [Vector4::zeros(); MAX_HORIZON];
+        self.plan_dr = [0.0; MAX_HORIZON];
+    }
+
+    /// Build and solve this cycle's problem; dF_1, or `None` if it could not be solved.
+    pub fn solve(&mut self, cy: &CycleData) -> Option<Vector4<f64>> {
+        let (g, p, est) = (cy.geom, cy.params, cy.est);
+        let ts = p.sample_time_s;
+        let kappa = p.coupling;
+        let lag = if p.coupled_motor_lag {
+            (-ts / cy.motor_tau_s).exp()
+        } else {
+            1.0
+        };
+        predict_lagged(
+            g,
+            p,
+            est,
+            cy.targets,
+            cy.fx_command,
+            lag,
+            &mut self.prediction,
+        );
+        let n = self.prediction.n;
+
+        // Coupling coefficients, frozen over the horizon.
+        let delta = est.delta_rad;
+        let (sd, cd) = delta.sin_cos();
+        let sens = lateral_force_sensitivity(g, est.u_mps, est.v_mps, est.yaw_rate_radps);
+        let a = g.half_track_m;
+        let lever = [
+            a * sd + g.lf_m * cd,
+            -a * sd + g.lf_m * cd,
+            -g.lr_m,
+            -g.lr_m,
+        ];
+        let d: f64 = (0..4).map(|i| lever[i] * sens[i]).sum();
+        let phi = 1.0 + ts * d / g.yaw_inertia_kgm2;
+        let beta = ts / g.yaw_inertia_kgm2;
+        let h = Vector3::new(
+            -sd * (sens[0] + sens[1]),
+            cd * (sens[0] + sens[1]) + sens[2] + sens[3],
+            d + p.yaw_gain,
+        ) * kappa;
+        let af = g.af(delta);
+        let agz = Vector4::new(af[(2, 0)], af[(2, 1)], af[(2, 2)], af[(2, 3)]);
+        let we = cy.weights.we;
+        let wdf = cy.weights.wdf;
+        let ws = SMatrix::<f64, 4, 4>::identity() * p.smoothness_weight;
+
+        // Selectors: c = Cx x + u, dr = e_dr' x, u_prev = Ux x.
+        let mut cx = SMatrix::<f64, 4, NX>::zeros();
+        let mut ux = SMatrix::<f64, 4, NX>::zeros();
+        for i in 0..4 {
+            cx[(i, i)] = kappa;
+            ux[(i, 5 + i)] = 1.0;
+        }
+        let mut e_dr = SVector::<f64, NX>::zeros();
+        e_dr[4] = 1.0;
+        // G = Af Cx + h e_dr': e = E - G x - Af u.
+        let gm = af * cx + h * e_dr.transpose();
+        let at_we = af.transpose() * we;
+        let gt_we = gm.transpose() * we;
+        let r_base = at_we * af + wdf + ws;
+        let q_base = gt_we * gm + ux.transpose() * ws * ux;
+        let s_base = at_we * gm - ws * ux;
+
+        // Dynamics (the same every stage).
+        let mut am = SMatrix::<f64, NX, NX>::zeros();
+        let mut bm = SMatrix::<f64, NX, NU>::zeros();
+        for i in 0..4 {
+            am[(i, i)] = kappa;
+            bm[(i, i)] = 1.0;
+            bm[(5 + i, i)] = 1.0;
+        }
+        let drow = agz.transpose() * cx * (kappa * beta);
+        for j in 0..NX {
+            am[(4, j)] = drow[j];
+        }
+        am[(4, 4)] += phi;
+        let brow = agz * (kappa * beta);
+        for i in 0..4 {
+            bm[(4, i)] = brow[i];
+        }
+
+        let mux = est.mu * p.mu_x_scale;
+        let muy = est.mu * p.mu_y_scale;
+        self.lq.n = n;
+        for k in 0..n {
+            // WF_k at the predicted forces: free prediction plus the plan.
+            let mut wf = Vector4::zeros();
+            for i in 0..4 {
+                let fx = self.prediction.f[k][i] + kappa * self.plan_c[k][i];
+                let fy = self.prediction.fy[k][i] + kappa * sens[i] * self.plan_dr[k];
+                let rho = rho2(fx, fy, est.fz_n[i], mux, muy);
+                self.rho2[k][i] = rho;
+                wf[i] = penalty_weight(p.coupled_penalty_gain, p.coupled_penalty_exponent, rho);
+            }
+            let w = SMatrix::<f64, 4, 4>::from_diagonal(&wf);
+            let e = self.prediction.e[k];
+            let f = self.prediction.f[k];
+            let st = &mut self.lq.stages[k];
+            st.q = q_base + cx.transpose() * w * cx;
+            st.s = s_base + w * cx;
+            st.r = r_base + w;
+            st.qv = -(gt_we * e) + cx.transpose() * (w * f);
+            st.rv = -(at_we * e) + w * f;
+            st.a = am;
+            st.b = bm;
+        }
+        let mut x1 = SVector::<f64, NX>::zeros();
+        for i in 0..4 {
+            x1[5 + i] = cy.df0[i];
+        }
+        self.lq.x1 = x1;
+        if !self.lq.solve() {
+            self.clear_plan();
+            return None;
+        }
+        // The plan for the next cycle: its step j is this cycle's step j + 1, relative to
+        // the command after this cycle's move (c_0 = dF_1).
+        let c_at = |lq: &Lq<NX, NU>, j: usize| {
+            let x = &lq.x[j];
+            Vector4::new(x[0], x[1], x[2], x[3]) * kappa + lq.u[j]
+        };
+        let c0 = c_at(&self.lq, 0);
+        for j in 0..n {
+            let jj = (j + 1).min(n - 1);
+            self.plan_c[j] = c_at(&self.lq, jj) - c0;
+            self.plan_dr[j] = self.lq.x[jj][4];
+        }
+        Some(self.lq.u[0])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::block_solver::BlockTridiagonal;
+    use crate::control::mpc::solve_df1;
+    use crate::control::prediction::predict;
+    use crate::vehicle::VehicleParams;
+
+    fn cornering() -> (Geometry, Estimate, Targets) {
+        let g = Geometry::new(&VehicleParams::default());
+        let est = Estimate {
+            u_mps: 25.0,
+            v_mps: -0.4,
+            yaw_rate_radps: 0.22,
+            delta_rad: 0.045,
+            fz_n: [4000.0, 7000.0, 3800.0, 6500.0],
+            fx_n: [150.0, 60.0, 140.0, 70.0],
+            fy_n: [3300.0, 5900.0, 3100.0, 5600.0],
+            mu: 0.75,
+            ..Default::default()
+        };
+        let t = Targets {
+            fx: 400.0,
+            fy: 17_900.0,
+            yaw_rate_ref: 0.3,
+        };
+        (g, est, t)
+    }
+
+    fn solve_coupled(p: &ControllerParams, df0: &Vector4<f64>) -> (CoupledMpc, Vector4<f64>) {
+        let (g, est, t) = cornering();
+        let w = Weights::new(p.error_weight, p.effort_weight);
+        let mut mpc = CoupledMpc::default();
+        let cy = CycleData {
+            geom: &g,
+            params: p,
+            weights: &w,
+            est: &est,
+            targets: &t,
+            fx_command: &[200.0, 100.0, 200.0, 100.0],
+            motor_tau_s: 0.015,
+            df0,
+        };
+        let df = mpc.solve(&cy).unwrap();
+        (mpc, df)
+    }
+
+    #[test]
+    fn without_coupling_it_is_the_papers_eq19() {
+        let p = ControllerParams {
+            coupling: 0.0,
+            coupled_motor_lag: false,
+            coupled_penalty_gain: 100.0,
+            coupled_penalty_exponent: 6,
+            penalty_gain: 100.0,
+            penalty_exponent: 6,
+            ..Default::default()
+        };
+        let df0 = Vector4::new(4.0, -6.0, 3.0, -5.0);
+        let (mpc, df) = solve_coupled(&p, &df0);
+        let (g, est, t) = cornering();
+        let w = Weights::new(p.error_weight, p.effort_weight);
+        let mut pred = Prediction::default();
+        predict(&g, &p, &est, &t, &mut pred);
+        let mut sys = BlockTridiagonal::default();
+        let eq19 = solve_df1(
+            &mut sys,
+            &g.af(est.delta_rad),
+            &w,
+            p.smoothness_weight,
+            &pred,
+            &df0,
+        )
+        .unwrap();
+        assert!(
+            (df - eq19).abs().max() < 1e-9 * eq19.abs().max(),
+            "{df} vs {eq19}"
+        );
+        // Every step, not only the first.
+        for k in 0..pred.n {
+            let d = (mpc.lq.u[k] - sys.x[k]).abs().max();
+            assert!(d < 1e-9 * eq19.abs().max(), "step {k}: {d}");
+        }
+    }
+
+    #[test]
+    fn riccati_matches_the_dense_solve_of_the_coupled_qp() {
+        for (gamma, kappa) in [(800.0, 1.0), (0.006, 1.0), (800.0, 0.5)] {
+            let p = ControllerParams {
+                coupled_penalty_gain: gamma,
+                coupling: kappa,
+                ..Default::default()
+            };
+            let (mpc, _) = solve_coupled(&p, &Vector4::new(2.0, -2.0, 2.0, -2.0));
+            let (h, gv) = mpc.lq.to_dense();
+            let u = h.cholesky().expect("convex").solve(&(-gv));
+            let mut err = 0.0f64;
+            for k in 0..mpc.lq.n {
+                for i in 0..4 {
+                    err = err.max((mpc.lq.u[k][i] - u[4 * k + i]).abs());
+                }
+            }
+            let rel = err / u.amax();
+            assert!(rel < 1e-9, "gamma {gamma} kappa {kappa}: {rel}");
+        }
+    }
+
+    #[test]
+    fn the_prediction_sees_its_own_moves() {
+        let p = ControllerParams::default();
+        let (mpc, df) = solve_coupled(&p, &Vector4::zeros());
+        // Understeer (r < r_d): a CCW moment, right wheels up.
+        assert!(df[1] > df[0] && df[3] > df[2], "{df}");
+        // The planned yaw-rate change rises with the accumulated moment.
+        let n = mpc.lq.n;
+        assert!(mpc.lq.x[n - 1][4] > mpc.lq.x[1][4] && mpc.lq.x[1][4] > 0.0);
+        // And the faithful Eq 19 (no coupling), seeing none of it, keeps asking for the
+        // full error at every step: its later moves are larger than the coupled ones.
+        let q = ControllerParams {
+            coupling: 0.0,
+            ..Default::default()
+        };
+        let (faithful, _) = solve_coupled(&q, &Vector4::zeros());
+        let later = |m: &CoupledMpc| m.lq.u[n - 1].abs().sum();
+        assert!(later(&mpc) < later(&faithful));
+    }
+}
