@@ -7,8 +7,10 @@
 //! * `mpc_solve/clarabel`: the same QP, min 1/2 x'Hx - b'x, handed to the pure-Rust
 //!   interior-point solver clarabel (setup + solve, with inactive box constraints
 //!   |x_i| <= 1e6 N, as a general-purpose peer would be used);
-//! * `controller_step/{nonpredictive,mpc}`: estimate + high level + low level + limits for
-//!   one cycle of a sinusoidal-steering run.
+//! * `mpc_solve/coupled`: the Riccati solve of the coupled MPC's LQ problem (N = 10,
+//!   9 states, 4 inputs) on a real instance;
+//! * `controller_step/{nonpredictive,mpc,mpc_coupled}`: estimate + high level + low level +
+//!   limits for one cycle of a sinusoidal-steering run.
 
 use std::time::Duration;
 
@@ -46,6 +48,19 @@ fn inputs(k: usize) -> Inputs {
         mu: Some(0.75),
         ..Default::default()
     }
+}
+
+/// A real coupled-MPC instance: the controller's own LQ problem after 150 cycles.
+fn real_coupled() -> tvgw::control::riccati::Lq<9, 4> {
+    let mut c = Controller::new(
+        &VehicleParams::default(),
+        &ControllerParams::default(),
+        Mode::MpcCoupled,
+    );
+    for k in 0..150 {
+        c.step(&inputs(k));
+    }
+    c.coupled_mpc().lq.clone()
 }
 
 /// A real Eq 19 instance: the controller's own system after 150 cycles (mid-corner).
@@ -143,6 +158,19 @@ fn bench_solve(cr: &mut Criterion) {
             black_box(x)
         })
     });
+    let mut lq = real_coupled();
+    assert!(lq.solve());
+    let (h, gv) = lq.to_dense();
+    let u = h.cholesky().expect("convex").solve(&(-gv));
+    for i in 0..u.len() {
+        assert!((lq.u[i / 4][i % 4] - u[i]).abs() < 1e-9 * u.amax());
+    }
+    g.bench_function("coupled", |bch| {
+        bch.iter(|| {
+            let ok = black_box(&mut lq).solve();
+            black_box((ok, lq.u[0]))
+        })
+    });
     g.sample_size(20);
     g.bench_function("clarabel", |bch| {
         bch.iter(|| black_box(clarabel_solve(black_box(&a), black_box(&b))))
@@ -155,7 +183,11 @@ fn bench_step(cr: &mut Criterion) {
     g.measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_secs(1));
     let ring: Vec<Inputs> = (0..400).map(inputs).collect();
-    for (name, mode) in [("nonpredictive", Mode::Nonpredictive), ("mpc", Mode::Mpc)] {
+    for (name, mode) in [
+        ("nonpredictive", Mode::Nonpredictive),
+        ("mpc", Mode::Mpc),
+        ("mpc_coupled", Mode::MpcCoupled),
+    ] {
         let mut c = Controller::new(
             &VehicleParams::default(),
             &ControllerParams::default(),

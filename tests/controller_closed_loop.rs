@@ -337,6 +337,7 @@ fn estimator_forces_and_loads_match_the_plant_in_a_steady_turn() {
 fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
     // Paper Table 3: 80 km/h, mu 0.9, 45 deg at the steering wheel.
     let off = step_steer(Mode::Off, 80.0, 0.9, 45.0, 4.0);
+    let mut rms = Vec::new();
     for mode in [Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled] {
         let run = step_steer(mode, 80.0, 0.9, 45.0, 4.0);
         eprintln!(
@@ -366,5 +367,15 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
         assert!(run.max_sum_err < 1e-6, "{mode:?}: sum {}", run.max_sum_err);
         assert!(run.peak_rho2 < 1.0, "{mode:?}");
         assert!(run.max_solver_rel_err < 1e-9, "{}", run.max_solver_rel_err);
+        rms.push(run.rms_yaw_err);
     }
+    // The coupled MPC (with its own P, which the faithful modes cannot use) tracks r_d
+    // better than the passive car and both of the paper's modes: RMS about 0.0014 rad/s
+    // against 0.013 passive and 0.021 for Table 4's tuning.
+    assert!(
+        rms[2] < 0.5 * off.rms_yaw_err,
+        "{rms:?} vs passive {}",
+        off.rms_yaw_err
+    );
+    assert!(rms[2] < 0.5 * rms[0].min(rms[1]), "{rms:?}");
 }

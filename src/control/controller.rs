@@ -73,8 +73,15 @@ fn finite4(v: &[f64; 4]) -> bool {
 
 impl Controller {
     /// A controller for `vehicle` with `params` (both validated by `Config`) in `mode`.
+    ///
+    /// `mpc-coupled` runs with `params.coupled_yaw_gain` as its P (Eq 17).
     pub fn new(vehicle: &VehicleParams, params: &ControllerParams, mode: Mode) -> Controller {
         let geom = Geometry::new(vehicle);
+        let mut params = params.clone();
+        if mode == Mode::MpcCoupled {
+            params.yaw_gain = params.coupled_yaw_gain;
+        }
+        let params = &params;
         Controller {
             mode,
             geom,

@@ -60,10 +60,20 @@ pub struct ControllerParams {
     /// [-] `mpc-coupled` only: how much of the effect of the earlier moves dF_1..dF_(k-1)
     /// the predictions include, 0..=1 (1: all of it; 0: none, the paper's Eq 19).
     pub coupling: f64,
-    /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty. The default makes it act
-    /// where it should against Wdf = 80: w = 800 (rho^2)^12 is 3.8 at rho = 0.8 (5 % of
-    /// Wdf), 64 at rho = 0.9 (about Wdf) and 800 at rho = 1 (10 Wdf, the tire's share of a
-    /// correction falls to about a tenth).
+    /// [Nm/(rad/s)] `mpc-coupled` only: the yaw gain P of Eq 17 in that mode (in place of
+    /// `yaw_gain`). Table 4's P = 15000 makes the reference moment model
+    /// Iz dr/dt = P (r_d - r) slower than the passive car (Iz / P = 0.31 s); the faithful
+    /// modes degrade at higher P (they do not predict their own moves), the coupled one
+    /// improves: 80000 (Iz / P = 58 ms) had the lowest yaw-rate error in the step steer and
+    /// the limit lane changes of the tuning runs.
+    pub coupled_yaw_gain: f64,
+    /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty w = gamma (rho^2)^n. The
+    /// penalty's pull on a wheel is w (F + c), set against the error drive Af' WE E (about
+    /// 0.8 E per wheel, E of a few kNm at the limit), not against Wdf alone: with F about
+    /// 1 kN it acts once w is of order 1. gamma 5, n 12 give w = 0.02 at rho = 0.8, 0.4 at
+    /// 0.9 and 5 at 1: negligible below 0.8, comparable to the yaw demand at saturation.
+    /// Gamma of 20 and more (and the 80..150 the diagonal comparison suggests) removed the
+    /// stabilising moment when all four tires saturate and spun the car at the limit.
     pub coupled_penalty_gain: f64,
     /// [-] `mpc-coupled` only: exponent n of the tire-capacity penalty (see above).
     pub coupled_penalty_exponent: u32,
@@ -97,7 +107,8 @@ impl Default for ControllerParams {
             accel_bias_walk: 0.02,
             derivative_cutoff_hz: 15.0,
             coupling: 1.0,
-            coupled_penalty_gain: 800.0,
+            coupled_yaw_gain: 80_000.0,
+            coupled_penalty_gain: 5.0,
             coupled_penalty_exponent: 12,
             coupled_motor_lag: true,
         }
@@ -141,6 +152,7 @@ impl ControllerParams {
                 reason: "must be a number from 0 to 1",
             });
         }
+        require_non_negative("controller.coupled_yaw_gain", self.coupled_yaw_gain)?;
         require_non_negative("controller.coupled_penalty_gain", self.coupled_penalty_gain)?;
         if self.coupled_penalty_exponent > 32 {
             return Err(ParamError {
