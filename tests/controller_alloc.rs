@@ -1,7 +1,9 @@
 //! `Controller::step` allocates nothing after warm-up, in every mode: a counting global
-//! allocator around the system one, read before and after many cycles.
+//! allocator around the system one, read before and after many cycles. Only allocations
+//! of the measuring thread count (the test harness's own threads allocate when they like).
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use tvgw::control::{Controller, ControllerParams, Inputs, Mode};
@@ -11,16 +13,27 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted (const-initialised: no allocation).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTED.with(|c| c.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         System.dealloc(ptr, layout)
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         System.realloc(ptr, layout, new_size)
     }
 }
@@ -50,6 +63,7 @@ fn inputs(k: usize) -> Inputs {
 
 #[test]
 fn step_allocates_nothing_after_warm_up_in_every_mode() {
+    COUNTED.with(|c| c.set(true));
     let vp = VehicleParams::default();
     let cp = ControllerParams::default();
     // Mode has no iterator; list every variant (a new one is a compile error below).

@@ -16,10 +16,16 @@ pub fn rho2(fx_n: f64, fy_n: f64, fz_n: f64, mu_x: f64, mu_y: f64) -> f64 {
     x * x + y * y
 }
 
-/// [-] diagonal element of WF, w = gamma (rho^2)^n (Eq 7).
+/// [-] rho^2 at which the penalty stops growing. Beyond twice the capacity an estimated
+/// rho^2 says only "saturated" (a wheel load near zero makes it arbitrarily large), and
+/// (rho^2)^n of such values would overflow the solvers (1e4^12 = 1e48).
+pub const PENALTY_RHO2_MAX: f64 = 4.0;
+
+/// [-] diagonal element of WF, w = gamma (rho^2)^n (Eq 7), with rho^2 capped at
+/// [`PENALTY_RHO2_MAX`].
 pub fn penalty_weight(gamma: f64, n: u32, rho2: f64) -> f64 {
     // powi on an i32 exponent: n is validated to 0..=32.
-    gamma * rho2.powi(n as i32)
+    gamma * rho2.clamp(0.0, PENALTY_RHO2_MAX).powi(n as i32)
 }
 
 /// The weights of the non-predictive cost Eq 1 that do not change from cycle to cycle.
@@ -80,6 +86,7 @@ mod tests {
         assert!((penalty_weight(0.006, 6, 0.5) - 9.375e-5).abs() < 1e-15);
         assert!((penalty_weight(0.006, 6, 1.0) - 0.006).abs() < 1e-15);
         assert!((penalty_weight(0.006, 6, 1.2) - 0.006 * 1.2f64.powi(6)).abs() < 1e-15);
+        assert_eq!(penalty_weight(0.006, 6, 1e4), 0.006 * 4096.0);
     }
 
     #[test]
