@@ -99,6 +99,7 @@ fn mode_name(m: Mode) -> &'static str {
         Mode::Off => "off",
         Mode::Nonpredictive => "nonpredictive",
         Mode::Mpc => "mpc",
+        Mode::MpcCoupled => "mpc-coupled",
     }
 }
 
