@@ -8,6 +8,7 @@
 //! * [`map`]: the controller's logical inputs and outputs bound to DBC signals, scaled to SI.
 //! * [`candump`]: `candump -L` log lines, read and written.
 //! * [`busload`]: worst-case bus load of the cyclic messages.
+//! * [`socket`]: the SocketCAN transport (filters, error frames, receive timestamps).
 
 pub mod busload;
 pub mod candump;
@@ -17,6 +18,7 @@ pub mod e2e;
 pub mod frame;
 pub mod map;
 pub mod signal;
+pub mod socket;
 pub mod status;
 
 #[cfg(test)]
