@@ -29,18 +29,15 @@ pub struct Config {
 /// A configuration that could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        file: String,
-        source: std::io::Error,
-    },
-    #[error("{file}: {source}")]
+    #[error("{file}: cannot read: {error}")]
+    Read { file: String, error: std::io::Error },
+    #[error("{file}: {error}")]
     Parse {
         file: String,
-        source: toml::de::Error,
+        error: toml::de::Error,
     },
-    #[error("{file}: {source}")]
-    Invalid { file: String, source: ParamError },
+    #[error("{file}: {error}")]
+    Invalid { file: String, error: ParamError },
 }
 
 impl Config {
@@ -49,13 +46,13 @@ impl Config {
 
     /// Parse and validate TOML text; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|source| ConfigError::Parse {
+        let cfg: Config = toml::from_str(text).map_err(|error| ConfigError::Parse {
             file: file.to_string(),
-            source,
+            error,
         })?;
-        cfg.validate().map_err(|source| ConfigError::Invalid {
+        cfg.validate().map_err(|error| ConfigError::Invalid {
             file: file.to_string(),
-            source,
+            error,
         })?;
         Ok(cfg)
     }
@@ -63,9 +60,9 @@ impl Config {
     /// Read, parse and validate a TOML file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
             file: file.clone(),
-            source,
+            error,
         })?;
         Self::from_toml_str(&text, &file)
     }
