@@ -28,6 +28,7 @@ use tvgw::gateway::rt::DeadlineTimer;
 use tvgw::gateway::stats::{Histogram, Percentiles};
 use tvgw::sim::closed_loop::{reference_yaw_rate, SimVehicle, Summary, CYCLE_S};
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
+use tvgw::sim::faults::{FaultInjector, FaultSpec};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::trace::{write_trace, TraceRow};
 use tvgw::sim::SensorNoise;
@@ -86,6 +87,11 @@ pub struct Args {
     /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Inject a fault at a scenario time, `KIND[:ARG]@START_S[+DURATION_S]` (repeatable):
+    /// stop, crc, counter-freeze, wrong-length, value, scale, flood, spoof,
+    /// motor-status-stop, motor-fault (see `tvgw::sim::faults`).
+    #[arg(long = "fault", value_name = "KIND[:ARG]@T_S[+DUR_S]")]
+    pub faults: Vec<FaultSpec>,
 }
 
 /// What the gateway last said in `TVGW_STATUS`.
@@ -197,6 +203,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mu = scenario.mu;
     let mut vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?;
     let mut status_dec = StatusDecoder::new(&net, &map);
+    let mut injector = FaultInjector::new(&args.faults, &net)?;
+    let mut injected: Vec<CanFrame> = Vec::with_capacity(tvgw::sim::faults::MAX_EXTRA_PER_CALL);
 
     // One socket: the four torque requests and the status frame in; the input frames out.
     let mut filters: Vec<IdFilter> = [
@@ -310,7 +318,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             out.clear();
             vehicle.emit(&mut out);
+            // Faults act between the vehicle and the bus, on scenario time.
+            let t_fault = vehicle.time_s();
+            injected.clear();
             for f in &out {
+                if let Some(g) = injector.filter(t_fault, f, &net) {
+                    injected.push(g);
+                }
+            }
+            injector.extra(t_fault, &net, &mut injected);
+            for f in &injected {
                 if let Err(e) = bus.send(f) {
                     send_errors += 1;
                     if send_errors <= 10 {
@@ -363,6 +380,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
 
+    if !args.faults.is_empty() {
+        let specs: Vec<String> = args.faults.iter().map(|f| f.to_string()).collect();
+        eprintln!(
+            "sim-ecu: faults {}: frames dropped {}, altered {}, added {}",
+            specs.join(" "),
+            injector.dropped,
+            injector.altered,
+            injector.added
+        );
+    }
     let c = vehicle.bus_counters();
     let lanes = vehicle.scenario().course.as_ref().map(|_| *vehicle.lanes());
     let summary = Summary::of(&rows, lanes);

@@ -541,12 +541,12 @@ impl Gateway {
             } else {
                 invalid_groups |= slot.groups;
                 if slot.groups & input_group::NEEDED != 0 {
-                    wire |= if slot.check.is_stale() {
+                    // Stale, or the cause that made it lose trust; a message still on its
+                    // first run of good frames counts as not yet fresh.
+                    wire |= if slot.check.is_stale() || slot.cause == 0 {
                         status::FAULT_INPUT_STALE
-                    } else if slot.cause != 0 {
-                        slot.cause
                     } else {
-                        status::FAULT_COUNTER
+                        slot.cause
                     };
                 }
             }
