@@ -13,7 +13,7 @@
 //!
 //! No I/O, no clock: time comes in as an argument. Allocation-free after construction.
 
-use super::sensors::Readings;
+use super::sensors::{group, Readings};
 use crate::can::map::{Input, Output, SignalMap};
 use crate::can::{e2e, CanFrame, Network};
 
@@ -39,6 +39,8 @@ struct TxSlot {
     period_s: f64,
     next_s: f64,
     counter: u8,
+    /// Sensor groups ([`group`] bits) this message needs.
+    groups: u32,
     /// (signal index, logical input, scale) for each signal this message carries.
     signals: Vec<(usize, Input, f64)>,
 }
@@ -112,6 +114,20 @@ fn input_value(r: &Readings, i: Input) -> f64 {
     }
 }
 
+fn group_of(i: Input) -> u32 {
+    use Input::*;
+    match i {
+        WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => group::WHEELS,
+        SteerWheelAngle | SteerWheelRate => group::STEERING,
+        YawRate | LatAccel | LongAccel => group::IMU,
+        DriverTorque | BrakePressed => group::DRIVER,
+        MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr | MotorSpeedFl
+        | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr | MotorFaultFl | MotorFaultFr
+        | MotorFaultRl | MotorFaultRr => group::MOTORS,
+        FrictionCoeff | FrictionValid => group::FRICTION,
+    }
+}
+
 fn period_s(net: &Network, message: usize) -> f64 {
     net.messages[message]
         .cycle_time_ms
@@ -141,6 +157,7 @@ impl SensorBus {
                         period_s: period_s(net, b.message),
                         next_s: 0.0,
                         counter: 0,
+                        groups: 0,
                         signals: Vec::new(),
                     });
                     let k = tx.len() - 1;
@@ -148,6 +165,7 @@ impl SensorBus {
                 }
             };
             slot.signals.push((b.signal, input, b.scale));
+            slot.groups |= group_of(input);
         }
         // Stagger the schedules: message k starts k ms late (modulo its period).
         tx.sort_by_key(|s| net.messages[s.message].id);
@@ -199,7 +217,15 @@ impl SensorBus {
 
     /// Whether any input frame is due at `now_s` (read the sensors only then).
     pub fn any_due(&self, now_s: f64) -> bool {
-        self.tx.iter().any(|s| now_s + 1e-9 >= s.next_s)
+        self.due(now_s) != 0
+    }
+
+    /// The sensor groups ([`group`] bits) the frames due at `now_s` need; 0: none due.
+    pub fn due(&self, now_s: f64) -> u32 {
+        self.tx
+            .iter()
+            .filter(|s| now_s + 1e-9 >= s.next_s)
+            .fold(0, |m, s| m | s.groups)
     }
 
     /// Append every input frame due at `now_s`, built from `readings`, to `out`.

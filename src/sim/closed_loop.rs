@@ -152,10 +152,11 @@ impl SimVehicle {
     /// The sensor frames due now, appended to `out`.
     pub fn emit(&mut self, out: &mut Vec<CanFrame>) {
         let t = self.time_s();
-        if self.bus.any_due(t) {
-            let r = self
-                .sensors
-                .read(self.plant.truth(), &self.controls, self.plant.mu());
+        let need = self.bus.due(t);
+        if need != 0 {
+            let r =
+                self.sensors
+                    .read_some(self.plant.truth(), &self.controls, self.plant.mu(), need);
             self.bus.poll(t, &r, out);
         }
     }

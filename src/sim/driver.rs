@@ -252,8 +252,8 @@ pub struct PreviewDriver {
     rate_radps: f64,
 }
 
-/// [s] integration step of the driver's internal prediction.
-const PREDICT_DT: f64 = 0.005;
+/// [s] longest integration step of the driver's internal prediction.
+const PREDICT_DT: f64 = 0.02;
 
 impl PreviewDriver {
     /// A driver for the vehicle `v` following `path`.
@@ -353,7 +353,12 @@ impl PreviewDriver {
         let (mut vf, mut rf, mut pf, mut yf) = (truth.v_mps, truth.r_radps, 0.0, 0.0);
         let (mut vg, mut rg, mut pg, mut yg) = (0.0, 0.0, 0.0, 0.0);
         let pts = self.settings.points.max(1);
-        let steps_total = (self.settings.preview_s / PREDICT_DT).round().max(1.0) as usize;
+        // Semi-implicit Euler is stable for steps well below 2 / |eigenvalue|.
+        let fastest = a11.abs().max(a22.abs()).max(1e-3);
+        let steps_total = (self.settings.preview_s / PREDICT_DT.min(0.5 / fastest))
+            .ceil()
+            .max(pts as f64) as usize;
+        let dt = self.settings.preview_s / steps_total as f64;
         let (mut num, mut den) = (0.0, 0.0);
         let mut seg = self.cursor;
         let pose = (truth.x_m, truth.y_m, truth.psi_rad);
@@ -362,19 +367,19 @@ impl PreviewDriver {
             // Semi-implicit Euler: velocities first, then positions.
             let dvf = a11 * vf + a12 * rf;
             let drf = a21 * vf + a22 * rf;
-            vf += PREDICT_DT * dvf;
-            rf += PREDICT_DT * drf;
-            pf += PREDICT_DT * rf;
-            yf += PREDICT_DT * (vf + u * pf);
+            vf += dt * dvf;
+            rf += dt * drf;
+            pf += dt * rf;
+            yf += dt * (vf + u * pf);
             let dvg = a11 * vg + a12 * rg + b1;
             let drg = a21 * vg + a22 * rg + b2;
-            vg += PREDICT_DT * dvg;
-            rg += PREDICT_DT * drg;
-            pg += PREDICT_DT * rg;
-            yg += PREDICT_DT * (vg + u * pg);
+            vg += dt * dvg;
+            rg += dt * drg;
+            pg += dt * rg;
+            yg += dt * (vg + u * pg);
             if step * pts >= next_point * steps_total {
                 next_point += 1;
-                let t = step as f64 * PREDICT_DT;
+                let t = step as f64 * dt;
                 let (y_path, s) = self.path_offset(pose, u * t, seg);
                 seg = s;
                 num += yg * (y_path - yf);

@@ -257,6 +257,16 @@ mod tests {
     }
 
     #[test]
+    fn embedded_config_plant_section_is_the_documented_default() {
+        let cfg = crate::config::Config::embedded();
+        let mut d = PlantParams::default();
+        // The file writes the noise in rounded radians.
+        d.sensors.steer_noise_rad = 0.001745;
+        d.sensors.yaw_rate_noise_radps = 0.003491;
+        assert_eq!(cfg.plant, d);
+    }
+
+    #[test]
     fn bad_fields_are_named() {
         let p = PlantParams {
             step_s: 0.01,

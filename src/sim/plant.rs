@@ -10,7 +10,9 @@
 //! `m ax h / L` and lateral transfer `m ay h / w`, split between the axles by
 //! `lateral_transfer_front_share`. The accelerations are those at the end of the previous
 //! step (there are no roll or pitch states), held over one step, so the loads, and with them
-//! the tire's B, C, D, E, are computed once per step.
+//! the tire's B, C, D, E, are computed once per step. The end-of-step observation (true
+//! forces, accelerations) doubles as the next step's first RK4 stage while the inputs stay
+//! the same (they change at the 5 ms control cycle), so a step costs about four evaluations.
 //!
 //! Both front wheels steer by the road-wheel angle `steer_wheel / steering_ratio` (no
 //! Ackermann, no compliance). Rolling resistance `f_r m g` and aerodynamic drag
@@ -107,6 +109,8 @@ pub struct Plant {
     /// [N] static load of each wheel.
     fz_static: [f64; 4],
     tire: TireParams,
+    /// The tire's `B x` at its peaks (constant).
+    tire_peak: (f64, f64),
     motor: Motor,
     params: PlantParams,
     mu: f64,
@@ -114,6 +118,9 @@ pub struct Plant {
     /// Tire B, C, D, E at this step's loads.
     tires: [TireAtLoad; 4],
     truth: Truth,
+    /// The inputs and the derivative of the last observation, reused as the next step's
+    /// first RK4 stage when the inputs stay the same.
+    last_eval: Option<(f64, [f64; 4], Vector)>,
 }
 
 /// Per-derivative evaluation results the observation needs.
@@ -147,19 +154,21 @@ impl Plant {
             pos_y: [half, -half, half, -half],
             fz_static: [fz_f, fz_f, fz_r, fz_r],
             tire: params.tire.clone(),
+            tire_peak: params.tire.peak_bx(),
             motor: Motor::from_vehicle(vehicle),
             params: params.clone(),
             mu,
             state: [0.0; NX],
             tires: [TireAtLoad::default(); 4],
             truth: Truth::default(),
+            last_eval: None,
         };
         plant.state[U] = speed_mps;
         for i in 0..4 {
             plant.state[OMEGA + i] = speed_mps / vehicle.wheel_radius_m;
         }
         plant.update_tires(0.0, 0.0);
-        let e = plant.eval(&plant.state.clone(), 0.0, &[0.0; 4], &mut [0.0; NX]);
+        let e = plant.eval(&plant.state.clone(), (0.0, 1.0), &[0.0; 4], &mut [0.0; NX]);
         plant.observe(0.0, 0.0, &e);
         plant
     }
@@ -177,6 +186,8 @@ impl Plant {
     /// Change the road's friction (a split or a change of surface), from the next step on.
     pub fn set_mu(&mut self, mu: f64) {
         self.mu = mu;
+        self.update_tires(self.truth.ax_mps2, self.truth.ay_mps2);
+        self.last_eval = None;
     }
 
     /// The true state as of the end of the last step.
@@ -186,8 +197,9 @@ impl Plant {
 
     /// [N] rolling resistance plus aerodynamic drag at forward speed `u_mps` (opposing it).
     pub fn resistance_n(&self, u_mps: f64) -> f64 {
-        // tanh: rolling resistance fades out smoothly through standstill instead of chattering.
-        let roll = self.params.rolling_resistance * self.mass * G * (u_mps / 0.5).tanh();
+        // Below 0.5 m/s rolling resistance fades out linearly through standstill instead of
+        // chattering (no transcendental: this runs four times per step).
+        let roll = self.params.rolling_resistance * self.mass * G * (u_mps / 0.5).clamp(-1.0, 1.0);
         let drag =
             0.5 * self.params.air_density_kgpm3 * self.params.drag_area_m2 * u_mps * u_mps.abs();
         roll + drag
@@ -209,15 +221,18 @@ impl Plant {
             d_long + d_lat_r,
         ];
         for ((tire, fz0), dz) in self.tires.iter_mut().zip(self.fz_static).zip(dz) {
-            *tire = self.tire.at_load((fz0 + dz).max(0.0), self.mu);
+            *tire = self
+                .tire
+                .at_load_with((fz0 + dz).max(0.0), self.mu, self.tire_peak);
         }
     }
 
-    /// The state derivative at `s` with the front road-wheel angle `delta` and the motor
+    /// The state derivative at `s` with the front road-wheel angle's (sin, cos) `delta` and
+    /// the motor
     /// commands `cmd`; writes it into `ds` and returns forces for the observation.
     #[inline]
-    fn eval(&self, s: &Vector, delta: f64, cmd: &[f64; 4], ds: &mut Vector) -> Eval {
-        let (sd, cd) = delta.sin_cos();
+    fn eval(&self, s: &Vector, delta: (f64, f64), cmd: &[f64; 4], ds: &mut Vector) -> Eval {
+        let (sd, cd) = delta;
         let (u, v, r) = (s[U], s[V], s[R]);
         let vmin = self.params.min_slip_speed_mps;
         let sigma = self.params.relaxation_length_m;
@@ -268,32 +283,49 @@ impl Plant {
     pub fn step(&mut self, torque_cmd_nm: &[f64; 4], steer_wheel_rad: f64) {
         let h = self.params.step_s;
         let delta = steer_wheel_rad / self.steering_ratio;
-        self.update_tires(self.truth.ax_mps2, self.truth.ay_mps2);
+        let sc = delta.sin_cos();
         let s0 = self.state;
         let mut k1 = [0.0; NX];
         let mut k2 = [0.0; NX];
         let mut k3 = [0.0; NX];
         let mut k4 = [0.0; NX];
         let mut tmp = [0.0; NX];
-        self.eval(&s0, delta, torque_cmd_nm, &mut k1);
+        // The observation at the end of the last step was evaluated at this very state with
+        // these tires: with the same inputs it is this step's first stage.
+        let same_inputs = self.last_eval.as_ref().is_some_and(|(d, c, _)| {
+            d.to_bits() == delta.to_bits()
+                && c.iter()
+                    .zip(torque_cmd_nm)
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+        });
+        match (&self.last_eval, same_inputs) {
+            (Some((_, _, ds)), true) => k1 = *ds,
+            _ => {
+                self.eval(&s0, sc, torque_cmd_nm, &mut k1);
+            }
+        }
         for j in 0..NX {
             tmp[j] = s0[j] + 0.5 * h * k1[j];
         }
-        self.eval(&tmp, delta, torque_cmd_nm, &mut k2);
+        self.eval(&tmp, sc, torque_cmd_nm, &mut k2);
         for j in 0..NX {
             tmp[j] = s0[j] + 0.5 * h * k2[j];
         }
-        self.eval(&tmp, delta, torque_cmd_nm, &mut k3);
+        self.eval(&tmp, sc, torque_cmd_nm, &mut k3);
         for j in 0..NX {
             tmp[j] = s0[j] + h * k3[j];
         }
-        self.eval(&tmp, delta, torque_cmd_nm, &mut k4);
+        let e4 = self.eval(&tmp, sc, torque_cmd_nm, &mut k4);
         for j in 0..NX {
             self.state[j] = s0[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
         }
+        // Loads for the next step from the accelerations of the last stage (the end of this
+        // step to first order): the quasi-static load transfer lags by one step.
+        self.update_tires(e4.ax, e4.ay);
         let t = self.truth.t_s + h;
         let s = self.state;
-        let e = self.eval(&s, delta, torque_cmd_nm, &mut tmp);
+        let e = self.eval(&s, sc, torque_cmd_nm, &mut tmp);
+        self.last_eval = Some((delta, *torque_cmd_nm, tmp));
         self.observe(t, delta, &e);
     }
 

@@ -5,6 +5,24 @@ use super::noise::Noise;
 use super::plant::Truth;
 use super::SensorNoise;
 
+/// Which sensors to read, as bits (a message due on the bus needs only its own).
+pub mod group {
+    /// Wheel-speed sensors.
+    pub const WHEELS: u32 = 1 << 0;
+    /// Steering-angle sensor.
+    pub const STEERING: u32 = 1 << 1;
+    /// Yaw-rate and acceleration sensors.
+    pub const IMU: u32 = 1 << 2;
+    /// The driver's pedals.
+    pub const DRIVER: u32 = 1 << 3;
+    /// The inverters' torque and speed.
+    pub const MOTORS: u32 = 1 << 4;
+    /// The friction estimator.
+    pub const FRICTION: u32 = 1 << 5;
+    /// Every sensor.
+    pub const ALL: u32 = (1 << 6) - 1;
+}
+
 /// What the driver does with the controls at one instant.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DriverControls {
@@ -67,34 +85,58 @@ impl Sensors {
 
     /// Read every sensor once. `mu` is what the friction estimator reports.
     pub fn read(&mut self, truth: &Truth, driver: &DriverControls, mu: f64) -> Readings {
+        self.read_some(truth, driver, mu, group::ALL)
+    }
+
+    /// Read the sensors of the groups in `need` ([`group`] bits); the other fields are zero.
+    pub fn read_some(
+        &mut self,
+        truth: &Truth,
+        driver: &DriverControls,
+        mu: f64,
+        need: u32,
+    ) -> Readings {
         let n = &self.noise;
         let rng = &mut self.rng;
-        let mut out = Readings {
-            steer_wheel_rad: rng.sample(driver.steer_wheel_rad, n.steer_noise_rad),
-            steer_wheel_rate_radps: driver.steer_wheel_rate_radps,
-            yaw_rate_radps: rng.sample(
+        let mut out = Readings::default();
+        if need & group::STEERING != 0 {
+            out.steer_wheel_rad = rng.sample(driver.steer_wheel_rad, n.steer_noise_rad);
+            out.steer_wheel_rate_radps = driver.steer_wheel_rate_radps;
+        }
+        if need & group::IMU != 0 {
+            out.yaw_rate_radps = rng.sample(
                 truth.r_radps + n.yaw_rate_bias_radps,
                 n.yaw_rate_noise_radps,
-            ),
-            ay_mps2: rng.sample(
+            );
+            out.ay_mps2 = rng.sample(
                 truth.ay_mps2 + n.lat_accel_bias_mps2,
                 n.lat_accel_noise_mps2,
-            ),
-            ax_mps2: rng.sample(
+            );
+            out.ax_mps2 = rng.sample(
                 truth.ax_mps2 + n.long_accel_bias_mps2,
                 n.long_accel_noise_mps2,
-            ),
-            driver_torque_nm: driver.driver_torque_nm,
-            brake_pressed: driver.brake_pressed,
-            mu,
-            mu_valid: true,
-            ..Readings::default()
-        };
-        for i in 0..4 {
-            out.wheel_speed_radps[i] =
-                rng.sample(truth.wheel_speed_radps[i], n.wheel_speed_noise_radps);
-            out.motor_speed_radps[i] = truth.wheel_speed_radps[i];
-            out.motor_torque_nm[i] = rng.sample(truth.motor_torque_nm[i], n.motor_torque_noise_nm);
+            );
+        }
+        if need & group::DRIVER != 0 {
+            out.driver_torque_nm = driver.driver_torque_nm;
+            out.brake_pressed = driver.brake_pressed;
+        }
+        if need & group::FRICTION != 0 {
+            out.mu = mu;
+            out.mu_valid = true;
+        }
+        if need & group::WHEELS != 0 {
+            for i in 0..4 {
+                out.wheel_speed_radps[i] =
+                    rng.sample(truth.wheel_speed_radps[i], n.wheel_speed_noise_radps);
+            }
+        }
+        if need & group::MOTORS != 0 {
+            for i in 0..4 {
+                out.motor_speed_radps[i] = truth.wheel_speed_radps[i];
+                out.motor_torque_nm[i] =
+                    rng.sample(truth.motor_torque_nm[i], n.motor_torque_noise_nm);
+            }
         }
         out
     }

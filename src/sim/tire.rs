@@ -98,7 +98,13 @@ fn peak_bx(c: f64, e: f64) -> f64 {
 #[inline]
 fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
     let bx = b * x;
-    d * (c * (bx - e * (bx - bx.atan())).atan()).sin()
+    // With E = 0 (the longitudinal default) the inner arctangent drops out.
+    let phi = if e == 0.0 {
+        bx
+    } else {
+        bx - e * (bx - bx.atan())
+    };
+    d * (c * phi.atan()).sin()
 }
 
 impl TireParams {
@@ -179,9 +185,21 @@ impl TireParams {
         self.pkx1 * fz_n.max(0.0)
     }
 
+    /// The Magic Formula's `B x` at the longitudinal and the lateral peak. They depend only on
+    /// C and E, so a plant computes them once.
+    pub fn peak_bx(&self) -> (f64, f64) {
+        (peak_bx(self.pcx1, self.pex1), peak_bx(self.pcy1, self.pey1))
+    }
+
     /// The tire at a given load on a road of friction `mu`: everything the force law needs
-    /// that does not depend on the slips. Computed once per integration step.
+    /// that does not depend on the slips.
     pub fn at_load(&self, fz_n: f64, mu: f64) -> TireAtLoad {
+        self.at_load_with(fz_n, mu, self.peak_bx())
+    }
+
+    /// [`TireParams::at_load`] with the peak constants of [`TireParams::peak_bx`] given;
+    /// the plant calls this once per integration step and wheel.
+    pub fn at_load_with(&self, fz_n: f64, mu: f64, peak: (f64, f64)) -> TireAtLoad {
         let fz = fz_n.max(0.0);
         let dfz = (fz - self.fz0_n) / self.fz0_n;
         let mu_x = (self.pdx1 + self.pdx2 * dfz) * mu / self.pdx1;
@@ -193,16 +211,8 @@ impl TireParams {
         // With no load (or no friction) there is no force; keep B finite.
         let bx = if dx > 0.0 { kx / (self.pcx1 * dx) } else { 0.0 };
         let by = if dy > 0.0 { ky / (self.pcy1 * dy) } else { 0.0 };
-        let kappa_m = if bx > 0.0 {
-            peak_bx(self.pcx1, self.pex1) / bx
-        } else {
-            1.0
-        };
-        let alpha_m = if by > 0.0 {
-            peak_bx(self.pcy1, self.pey1) / by
-        } else {
-            1.0
-        };
+        let kappa_m = if bx > 0.0 { peak.0 / bx } else { 1.0 };
+        let alpha_m = if by > 0.0 { peak.1 / by } else { 1.0 };
         TireAtLoad {
             fz,
             bx,
