@@ -47,6 +47,15 @@ fn color_of(label: &str, k: usize) -> RGBColor {
     }
 }
 
+/// Plot at most this many points per series (10 ms at the 5 ms trace rate for 8 s runs),
+/// which keeps an SVG small without changing what the eye sees.
+const MAX_POINTS: usize = 800;
+
+fn every(rows: &[TraceRow]) -> impl Iterator<Item = &TraceRow> + Clone {
+    let k = rows.len().div_ceil(MAX_POINTS).max(1);
+    rows.iter().step_by(k)
+}
+
 fn be<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError::Backend(e.to_string())
 }
@@ -126,7 +135,7 @@ where
     if let (Some(rf), Some(last)) = (reference, runs.last()) {
         chart
             .draw_series(DashedLineSeries::new(
-                last.rows.iter().map(|r| (r.t_s, rf(r))),
+                every(last.rows).map(|r| (r.t_s, rf(r))),
                 8,
                 5,
                 BLACK.stroke_width(2),
@@ -139,7 +148,7 @@ where
         let c = color_of(run.label, k);
         chart
             .draw_series(LineSeries::new(
-                run.rows.iter().map(|r| (r.t_s, f(r))),
+                every(run.rows).map(|r| (r.t_s, f(r))),
                 c.stroke_width(2),
             ))
             .map_err(be)?
@@ -232,7 +241,7 @@ where
         let c = color_of(run.label, k);
         chart
             .draw_series(LineSeries::new(
-                run.rows.iter().map(|r| (r.truth.x_m, r.truth.y_m)),
+                every(run.rows).map(|r| (r.truth.x_m, r.truth.y_m)),
                 c.stroke_width(2),
             ))
             .map_err(be)?
