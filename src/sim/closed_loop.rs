@@ -213,6 +213,9 @@ pub struct Summary {
     pub overshoot_pct: f64,
     /// [rad/s] largest |r_d|.
     pub peak_abs_yaw_ref_radps: f64,
+    /// [s] rise time: from r_d first exceeding 10 % of its peak to r first reaching 90 % of
+    /// r_d (NaN when it never does). For a step steer, the yaw response's t90.
+    pub rise_time_s: f64,
     /// [m/s] speed at the end.
     pub final_speed_mps: f64,
     /// The cones (scenarios with a course only).
@@ -262,6 +265,24 @@ impl Summary {
             0.0
         };
         s.final_speed_mps = rows.last().map_or(0.0, |r| r.truth.u_mps);
+        s.rise_time_s = f64::NAN;
+        let peak = s.peak_abs_yaw_ref_radps;
+        if peak > 1e-3 {
+            let start = rows
+                .iter()
+                .find(|r| r.yaw_rate_ref_radps.abs() > 0.1 * peak)
+                .map(|r| r.t_s);
+            if let Some(t0) = start {
+                s.rise_time_s = rows
+                    .iter()
+                    .filter(|r| r.t_s >= t0 && r.yaw_rate_ref_radps.abs() > 0.1 * peak)
+                    .find(|r| {
+                        r.truth.r_radps * r.yaw_rate_ref_radps.signum()
+                            >= 0.9 * r.yaw_rate_ref_radps.abs()
+                    })
+                    .map_or(f64::NAN, |r| r.t_s - t0);
+            }
+        }
         s
     }
 
@@ -280,12 +301,13 @@ impl Summary {
         };
         format!(
             "peak |beta| {:.2} deg, peak rho2_max {:.3}, RMS yaw-rate error {:.2} deg/s \
-             (peak {:.2}, overshoot {:.1} %){lanes}",
+             (peak {:.2}, overshoot {:.1} %, t90 {:.2} s){lanes}",
             self.peak_abs_beta_rad.to_degrees(),
             self.peak_rho2_max,
             self.rms_yaw_err_radps.to_degrees(),
             self.peak_yaw_err_radps.to_degrees(),
             self.overshoot_pct,
+            self.rise_time_s,
         )
     }
 }

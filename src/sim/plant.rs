@@ -235,7 +235,7 @@ impl Plant {
         let (sd, cd) = delta;
         let (u, v, r) = (s[U], s[V], s[R]);
         let vmin = self.params.min_slip_speed_mps;
-        let sigma = self.params.relaxation_length_m;
+        let inv_sigma = 1.0 / self.params.relaxation_length_m;
         let mut e = Eval::default();
         let (mut fxb_sum, mut fyb_sum, mut mz) = (0.0, 0.0, 0.0);
         for i in 0..4 {
@@ -245,9 +245,10 @@ impl Plant {
             let vxw = vx * ci + vy * si;
             let vyw = -vx * si + vy * ci;
             let denom = vxw.abs().max(vmin);
+            let inv_denom = 1.0 / denom;
             let omega = s[OMEGA + i];
-            let kappa = (omega * self.wheel_radius - vxw) / denom;
-            let tan_kin = -vyw / denom;
+            let kappa = (omega * self.wheel_radius - vxw) * inv_denom;
+            let tan_kin = -vyw * inv_denom;
             let tan_a = s[SLIP + i];
             let (fx, fy) = self.tires[i].forces(kappa, tan_a);
             let fxb = fx * ci - fy * si;
@@ -257,7 +258,7 @@ impl Plant {
             mz += self.pos_x[i] * fyb - self.pos_y[i] * fxb;
             let torque = s[TORQUE + i];
             ds[OMEGA + i] = (torque - fx * self.wheel_radius) / self.wheel_inertia;
-            ds[SLIP + i] = denom / sigma * (tan_kin - tan_a);
+            ds[SLIP + i] = denom * inv_sigma * (tan_kin - tan_a);
             ds[TORQUE + i] = self.motor.torque_rate(torque, cmd[i], omega);
             e.fx[i] = fx;
             e.fy[i] = fy;

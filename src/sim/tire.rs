@@ -94,6 +94,85 @@ fn peak_bx(c: f64, e: f64) -> f64 {
     x
 }
 
+/// sin(x) for |x| <= pi, the range of `C atan(.)` with C < 2: folded onto [-pi/2, pi/2],
+/// then the Taylor series to x^17 (truncation below 5e-14). The tire runs it eight times per
+/// derivative evaluation, where libm's general-range sine is a tenth of the simulator's time.
+#[inline]
+fn sin_bounded(x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    if x.abs() > PI {
+        return x.sin();
+    }
+    let y = if x > FRAC_PI_2 {
+        PI - x
+    } else if x < -FRAC_PI_2 {
+        -PI - x
+    } else {
+        x
+    };
+    let z = y * y;
+    // 1/(2k+1)! for k = 1..8, Horner from the highest term.
+    const C: [f64; 8] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 355_687_428_096_000.0,
+    ];
+    let mut p = C[7];
+    for &c in C[..7].iter().rev() {
+        p = p * z + c;
+    }
+    y + y * z * p
+}
+
+/// atan(x): the Cephes rational approximation (S. L. Moshier, Cephes Math Library,
+/// `atan.c`), range-reduced to |x| <= 0.66; within one ulp of libm. Inlined here because the
+/// tire needs three per wheel and derivative evaluation.
+#[inline]
+fn atan_fast(x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    const P: [f64; 5] = [
+        -8.750_608_600_031_904e-1,
+        -1.615_753_718_733_365e1,
+        -7.500_855_792_314_705e1,
+        -1.228_866_684_490_136e2,
+        -6.485_021_904_942_025e1,
+    ];
+    const Q: [f64; 5] = [
+        2.485_846_490_142_306e1,
+        1.650_270_098_316_988e2,
+        4.328_810_604_912_903e2,
+        4.853_903_996_359_137e2,
+        1.945_506_571_482_614e2,
+    ];
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const T3P8: f64 = 2.414_213_562_373_095;
+    if !x.is_finite() {
+        return x.atan();
+    }
+    let a = x.abs();
+    let (base, t, extra) = if a > T3P8 {
+        (FRAC_PI_2, -1.0 / a, MOREBITS)
+    } else if a > 0.66 {
+        (FRAC_PI_4, (a - 1.0) / (a + 1.0), 0.5 * MOREBITS)
+    } else {
+        (0.0, a, 0.0)
+    };
+    let z = t * t;
+    let p = (((P[0] * z + P[1]) * z + P[2]) * z + P[3]) * z + P[4];
+    let q = ((((z + Q[0]) * z + Q[1]) * z + Q[2]) * z + Q[3]) * z + Q[4];
+    let r = base + (t * (z * p / q) + t + extra);
+    if x < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
 /// `D sin(C atan(B x - E (B x - atan(B x))))`, the pure-slip Magic Formula.
 #[inline]
 fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
@@ -104,7 +183,7 @@ fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
     } else {
         bx - e * (bx - bx.atan())
     };
-    d * (c * phi.atan()).sin()
+    d * sin_bounded(c * phi.atan())
 }
 
 impl TireParams {
@@ -227,6 +306,8 @@ impl TireParams {
             ey: self.pey1,
             ky,
             alpha_m,
+            inv_kappa_m: 1.0 / kappa_m,
+            inv_alpha_m: 1.0 / alpha_m,
         }
     }
 }
@@ -261,20 +342,25 @@ pub struct TireAtLoad {
     pub ky: f64,
     /// [-] tan(slip angle) at the lateral peak.
     pub alpha_m: f64,
+    /// 1 / kappa_m.
+    pub inv_kappa_m: f64,
+    /// 1 / alpha_m.
+    pub inv_alpha_m: f64,
 }
 
 impl TireAtLoad {
     /// [N] (Fx, Fy) in the wheel frame for slip ratio `kappa` and lateral slip `tan_alpha`.
     #[inline]
     pub fn forces(&self, kappa: f64, tan_alpha: f64) -> (f64, f64) {
-        let sx = kappa / self.kappa_m;
-        let sy = tan_alpha / self.alpha_m;
+        let sx = kappa * self.inv_kappa_m;
+        let sy = tan_alpha * self.inv_alpha_m;
         let s = (sx * sx + sy * sy).sqrt();
         if s < 1e-12 {
             return (self.kx * kappa, self.ky * tan_alpha);
         }
-        let fx = magic(self.bx, self.cx, self.dx, self.ex, s * self.kappa_m) * sx / s;
-        let fy = magic(self.by, self.cy, self.dy, self.ey, s * self.alpha_m) * sy / s;
+        let inv_s = 1.0 / s;
+        let fx = magic(self.bx, self.cx, self.dx, self.ex, s * self.kappa_m) * sx * inv_s;
+        let fy = magic(self.by, self.cy, self.dy, self.ey, s * self.alpha_m) * sy * inv_s;
         (fx, fy)
     }
 
@@ -296,6 +382,31 @@ mod tests {
     use super::*;
 
     const FZ_STATIC: f64 = 5567.0;
+
+    #[test]
+    fn fast_arctangent_matches_libm() {
+        let mut worst: f64 = 0.0;
+        for i in -200_000..=200_000 {
+            let x = i as f64 * 1e-4;
+            let y = (i as f64 * 1e-2).powi(3);
+            worst = worst.max((atan_fast(x) - x.atan()).abs());
+            worst = worst.max((atan_fast(y) - y.atan()).abs());
+        }
+        assert!(worst < 1e-15, "{worst}");
+        assert_eq!(atan_fast(0.0), 0.0);
+        assert_eq!(atan_fast(f64::INFINITY), std::f64::consts::FRAC_PI_2);
+    }
+
+    #[test]
+    fn bounded_sine_matches_libm() {
+        let mut worst: f64 = 0.0;
+        for i in -100_000..=100_000 {
+            let x = i as f64 * std::f64::consts::PI / 100_000.0;
+            worst = worst.max((sin_bounded(x) - x.sin()).abs());
+        }
+        assert!(worst < 1e-13, "{worst}");
+        assert_eq!(sin_bounded(4.0), 4f64.sin());
+    }
 
     #[test]
     fn cornering_stiffness_matches_the_coefficients() {
