@@ -181,9 +181,9 @@ fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
     let phi = if e == 0.0 {
         bx
     } else {
-        bx - e * (bx - bx.atan())
+        bx - e * (bx - atan_fast(bx))
     };
-    d * sin_bounded(c * phi.atan())
+    d * sin_bounded(c * atan_fast(phi))
 }
 
 impl TireParams {
