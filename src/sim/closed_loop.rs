@@ -216,6 +216,8 @@ pub struct Summary {
     /// [s] rise time: from r_d first exceeding 10 % of its peak to r first reaching 90 % of
     /// r_d (NaN when it never does). For a step steer, the yaw response's t90.
     pub rise_time_s: f64,
+    /// [s] time with rho2_max >= 0.95: some tire at (or sliding past) its friction limit.
+    pub time_saturated_s: f64,
     /// [m/s] speed at the end.
     pub final_speed_mps: f64,
     /// The cones (scenarios with a course only).
@@ -232,10 +234,18 @@ impl Summary {
         let t_end = rows.last().map_or(0.0, |r| r.t_s);
         let (mut sq, mut n, mut sq_late, mut n_late) = (0.0, 0usize, 0.0, 0usize);
         let mut excess: f64 = 0.0;
+        let dt = if rows.len() > 1 {
+            rows[1].t_s - rows[0].t_s
+        } else {
+            0.0
+        };
         for r in rows {
             let t = &r.truth;
             s.peak_abs_beta_rad = s.peak_abs_beta_rad.max(t.beta_rad.abs());
             s.peak_rho2_max = s.peak_rho2_max.max(t.rho2_max());
+            if t.rho2_max() >= 0.95 {
+                s.time_saturated_s += dt;
+            }
             let rd = r.yaw_rate_ref_radps;
             if !rd.is_finite() {
                 continue;
@@ -301,13 +311,18 @@ impl Summary {
         };
         format!(
             "peak |beta| {:.2} deg, peak rho2_max {:.3}, RMS yaw-rate error {:.2} deg/s \
-             (peak {:.2}, overshoot {:.1} %, t90 {:.2} s){lanes}",
+             (peak {:.2}, overshoot {:.1} %, t90 {}), {:.2} s saturated{lanes}",
             self.peak_abs_beta_rad.to_degrees(),
             self.peak_rho2_max,
             self.rms_yaw_err_radps.to_degrees(),
             self.peak_yaw_err_radps.to_degrees(),
             self.overshoot_pct,
-            self.rise_time_s,
+            if self.rise_time_s.is_finite() {
+                format!("{:.2} s", self.rise_time_s)
+            } else {
+                "-".into()
+            },
+            self.time_saturated_s,
         )
     }
 }
