@@ -9,6 +9,7 @@
 
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::OnceLock;
 
 use super::signal::{self, ByteOrder, Layout, Multiplex, Signal, ValueType};
 
@@ -216,31 +217,8 @@ impl Message {
         let (mut le, mut be) = (0u64, 0u64);
         for &i in &self.order {
             let s = &self.signals[i];
-            if let Multiplex::Multiplexed {
-                switch,
-                values: sel,
-            } = &s.multiplex
-            {
-                let sw = &self.signals[*switch];
-                let v = values[*switch];
-                if v.is_nan() {
-                    if values[i].is_nan() {
-                        report.skipped += 1;
-                        continue;
-                    }
-                    return Err(EncodeError::MultiplexorUnset {
-                        id: self.id,
-                        signal: *switch,
-                    });
-                }
-                let (r, _) = sw.to_raw(v);
-                if !sel.iter().any(|&(lo, hi)| r >= lo && r <= hi) {
-                    report.skipped += 1;
-                    continue;
-                }
-            }
             let v = values[i];
-            if v.is_nan() {
+            if v.is_nan() || !self.selected(i, values)? {
                 report.skipped += 1;
                 continue;
             }
@@ -253,6 +231,30 @@ impl Message {
         }
         signal::merge(le, be, &mut out[..self.len]);
         Ok(report)
+    }
+
+    /// Whether the multiplexors in `values` select signal `i` (every level of the chain).
+    fn selected(&self, i: usize, values: &[f64]) -> Result<bool, EncodeError> {
+        let mut k = i;
+        while let Multiplex::Multiplexed {
+            switch,
+            values: sel,
+        } = &self.signals[k].multiplex
+        {
+            let v = values[*switch];
+            if v.is_nan() {
+                return Err(EncodeError::MultiplexorUnset {
+                    id: self.id,
+                    signal: *switch,
+                });
+            }
+            let (r, _) = self.signals[*switch].to_raw(v);
+            if !sel.iter().any(|&(lo, hi)| r >= lo && r <= hi) {
+                return Ok(false);
+            }
+            k = *switch;
+        }
+        Ok(true)
     }
 
     /// Overwrite the raw bits of signal `i` in `data` (E2E counter and checksum). Returns
@@ -275,6 +277,9 @@ impl Message {
     }
 }
 
+/// Marks an 11-bit identifier without a message.
+const NO_MESSAGE: u16 = u16::MAX;
+
 /// A compiled network: every message of a DBC.
 #[derive(Clone, Debug)]
 pub struct Network {
@@ -284,7 +289,11 @@ pub struct Network {
     pub nodes: Vec<String>,
     /// Where the DBC came from (file name), for messages.
     pub source: String,
-    by_id: HashMap<(u32, bool), usize>,
+    /// Message index per 11-bit identifier (`NO_MESSAGE` where none): one load per lookup on
+    /// the receive path.
+    by_std_id: Box<[u16; 2048]>,
+    /// Extended identifiers, sorted, for a binary search.
+    by_ext_id: Vec<(u32, usize)>,
     by_name: HashMap<String, usize>,
 }
 
@@ -310,18 +319,30 @@ impl Network {
         Network::parse(&text, &file)
     }
 
-    /// The network compiled into tvgw (`dbc/tvgw.dbc`). A test guarantees it compiles.
+    /// The network compiled into tvgw (`dbc/tvgw.dbc`), compiled once per process and cloned.
+    /// A test guarantees it compiles, so this does not fail in a tested build.
     pub fn embedded() -> Network {
-        match Network::parse(EMBEDDED_DBC, EMBEDDED_DBC_NAME) {
-            Ok(n) => n,
-            // Unreachable in a tested build: `tests::embedded_network_compiles` covers it.
-            Err(e) => panic!("the embedded DBC does not compile: {e}"),
-        }
+        static EMBEDDED: OnceLock<Network> = OnceLock::new();
+        EMBEDDED
+            .get_or_init(|| match Network::parse(EMBEDDED_DBC, EMBEDDED_DBC_NAME) {
+                Ok(n) => n,
+                // Covered by `codec_tests::embedded_network_compiles_with_every_design_message`.
+                Err(e) => panic!("the embedded DBC does not compile: {e}"),
+            })
+            .clone()
     }
 
     /// Index of the message with this identifier.
     pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
-        self.by_id.get(&(id, extended)).copied()
+        if extended {
+            self.by_ext_id
+                .binary_search_by_key(&id, |&(k, _)| k)
+                .ok()
+                .map(|p| self.by_ext_id[p].1)
+        } else {
+            let i = *self.by_std_id.get(usize::try_from(id).ok()?)?;
+            (i != NO_MESSAGE).then_some(usize::from(i))
+        }
     }
 
     /// Index of the message called `name`.
@@ -337,6 +358,16 @@ impl Network {
     ) -> Result<Network, DbcError> {
         let mut by_id = HashMap::new();
         let mut by_name = HashMap::new();
+        if messages.len() >= usize::from(NO_MESSAGE) {
+            return Err(DbcError::Parse {
+                file: source.to_string(),
+                detail: format!(
+                    "{} messages: at most {} are supported",
+                    messages.len(),
+                    NO_MESSAGE - 1
+                ),
+            });
+        }
         for (i, m) in messages.iter().enumerate() {
             if by_id.insert((m.id, m.extended), i).is_some() {
                 return Err(DbcError::Message {
@@ -353,11 +384,22 @@ impl Network {
                 });
             }
         }
+        let mut by_std_id = Box::new([NO_MESSAGE; 2048]);
+        let mut by_ext_id = Vec::new();
+        for (&(id, extended), &i) in &by_id {
+            if extended {
+                by_ext_id.push((id, i));
+            } else if let Some(slot) = by_std_id.get_mut(id as usize) {
+                *slot = i as u16;
+            }
+        }
+        by_ext_id.sort_unstable();
         Ok(Network {
             messages,
             nodes,
             source: source.to_string(),
-            by_id,
+            by_std_id,
+            by_ext_id,
             by_name,
         })
     }
