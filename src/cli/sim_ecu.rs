@@ -9,8 +9,11 @@
 //! The vehicle sends nothing until the gateway's first valid `TVGW_STATUS` arrives (or
 //! `--wait-s` passed without one): then scenario time starts at 0 with the gateway in the
 //! same position as in `tvgw simulate`, alive and without inputs, and tests do not race its
-//! start-up. Should the loop fall behind, the plant catches up with extra steps: a vehicle
-//! does not pause when its ECU is late. The trace has one row per 5 ms, as `simulate`'s.
+//! start-up. Should the loop fall behind, the plant catches up with extra steps (a vehicle
+//! does not pause when its ECU is late), at most [`MAX_CATCH_UP_STEPS`] per tick: after a
+//! longer stall of this process (a loaded or emulated machine) the simulated time slips
+//! behind the wall clock instead of jumping, so the gateway never sees the vehicle leap, and
+//! the slip is reported. The trace has one row per 5 ms, as `simulate`'s.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -33,6 +36,10 @@ use tvgw::sim::trace::{write_trace, TraceRow};
 use tvgw::sim::SensorNoise;
 
 use super::run::{load_config, load_network_and_map};
+
+/// Most plant steps run in one tick to catch up with the wall clock (10 ms at 1 ms steps:
+/// two control cycles).
+pub const MAX_CATCH_UP_STEPS: u64 = 10;
 
 /// Arguments of `tvgw sim-ecu`.
 #[derive(clap::Args, Debug)]
@@ -230,7 +237,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     signal_hook::flag::register(signal_hook::consts::SIGINT, stop.clone())?;
     signal_hook::flag::register(signal_hook::consts::SIGTERM, stop.clone())?;
 
-    let (qtx, qrx) = sync_channel::<CanFrame>(512);
+    let (qtx, qrx) = sync_channel::<CanFrame>(4096);
     let rx_stop = Arc::new(AtomicBool::new(false));
     let rx_thread = {
         let (rx_stop, bus) = (rx_stop.clone(), bus.clone());
@@ -273,6 +280,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut out: Vec<CanFrame> = Vec::with_capacity(32);
     let mut lateness = Histogram::new();
     let mut caught_up = 0u64;
+    let mut slipped = 0u64;
     let mut send_errors = 0u64;
     let v = config.vehicle.clone();
 
@@ -303,8 +311,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         // Real time: one plant step per tick, more when the loop fell behind.
         lateness.record(wake.lateness_ns() / 1000);
-        caught_up += wake.skipped;
-        for _ in 0..=wake.skipped {
+        let extra = wake.skipped.min(MAX_CATCH_UP_STEPS);
+        caught_up += extra;
+        slipped += wake.skipped - extra;
+        for _ in 0..=extra {
             if n > total_steps {
                 break;
             }
@@ -380,12 +390,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     eprintln!(
         "sim-ecu: frames sent {}, send errors {send_errors}; torque frames accepted {}, rejected \
-         crc {} counter {}; rx queue drops {rx_dropped}; plant steps caught up {caught_up}; step \
-         wake-up lateness {}",
+         crc {} counter {}; rx queue drops {rx_dropped}; plant steps caught up {caught_up}, \
+         slipped {slipped} ({:.3} s behind the wall clock); step wake-up lateness {}",
         c.sent,
         c.accepted,
         c.rejected_crc,
         c.rejected_counter,
+        slipped as f64 * step_s,
         Percentiles::from(&lateness)
     );
     Ok(ExitCode::SUCCESS)

@@ -44,8 +44,9 @@ pub struct GatewayParams {
     /// Needs CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK; warns without.
     pub mlockall: bool,
     /// [frames] queue between the receive thread and the cycle thread. At 500 kbit/s at most
-    /// about 3700 frames per second exist, i.e. about 19 per 5 ms cycle: 256 covers more than
-    /// ten cycles of a full bus. A frame that finds the queue full is counted and dropped.
+    /// about 3700 frames per second exist, i.e. about 19 per 5 ms cycle: 1024 covers more than
+    /// 250 ms of a full bus, so even a cycle thread stalled for many periods loses nothing.
+    /// A frame that finds the queue full is counted and dropped.
     pub rx_queue_frames: usize,
     /// [us] how long the receive thread blocks before it looks for a stop request.
     pub rx_poll_us: u32,
@@ -67,7 +68,7 @@ impl Default for GatewayParams {
             rt_priority: 0,
             cpu_affinity: Vec::new(),
             mlockall: false,
-            rx_queue_frames: 256,
+            rx_queue_frames: 1024,
             rx_poll_us: 50_000,
             shutdown_timeout_ms: 1000,
             stats_interval_s: 1.0,

@@ -1,0 +1,307 @@
+//! The whole loop over a real (virtual) CAN interface, as separate processes: `tvgw run`
+//! (recording), `tvgw sim-ecu` (the vehicle), `candump -L` (a third node listening), then
+//! offline checks of what went over the bus against `tvgw simulate` of the same scenario,
+//! `tvgw decode`, the E2E protection of every torque frame, the cycle timing, and
+//! `tvgw replay` of the daemon's own record.
+//!
+//! Tolerances (real time against the deterministic offline run of the same vehicle and
+//! controller): the gateway cycles at its own phase against the plant's 1 ms steps and sees
+//! each frame up to one cycle later or earlier than offline, and the sensor noise is drawn in
+//! a different order; that shifts the response by a fraction of a cycle. Peak |beta| must
+//! agree within 0.5 deg and the path within 0.3 m at every instant.
+//!
+//! Cycle timing: no gap between two consecutive `TVGW_STATUS` frames on the bus may exceed
+//! two periods (10 ms: one cycle missed by up to a period). Under QEMU TCG, where every
+//! instruction is emulated and the host's other work preempts the VM's vCPUs, wake-ups come
+//! late by several milliseconds at times (we measured up to about 10 ms in our runs); there
+//! the limit is three periods (15 ms) and the share of gaps over 1.5 periods must stay
+//! under 2 %.
+
+mod vcan_support;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use tvgw::can::map::{Output, SignalMap};
+use tvgw::can::{e2e, Network};
+use vcan_support::{candump, emulated, read_log, read_trace, tvgw, Proc};
+
+struct LoopRun {
+    dir: tempfile::TempDir,
+    candump: std::path::PathBuf,
+    record: std::path::PathBuf,
+    trace: std::path::PathBuf,
+    summary: serde_json::Value,
+}
+
+/// Gateway, vehicle and candump on `iface` for `scenario`; the gateway is stopped with
+/// SIGINT once the vehicle is done.
+fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
+    let dir = vcan_support::local_tempdir();
+    let (mut cd, cd_path) = candump(iface, dir.path());
+    let record = dir.path().join("record.log");
+    let trace = dir.path().join("vcan.csv");
+    let mut gw = Proc::spawn(
+        "run",
+        dir.path(),
+        Command::new(tvgw()).args([
+            "run",
+            "--iface",
+            iface,
+            "--record",
+            record.to_str().unwrap(),
+            "--json-summary",
+        ]),
+    );
+    let mut sim = Proc::spawn(
+        "sim-ecu",
+        dir.path(),
+        Command::new(tvgw()).args([
+            "sim-ecu",
+            "--iface",
+            iface,
+            "--scenario",
+            scenario,
+            "--duration-s",
+            &duration_s.to_string(),
+            "--wait-s",
+            "20",
+            "--trace",
+            trace.to_str().unwrap(),
+        ]),
+    );
+    let st = sim.wait(Duration::from_secs_f64(duration_s * 10.0 + 60.0));
+    let sim_err = std::fs::read_to_string(dir.path().join("sim-ecu.err")).unwrap();
+    eprintln!("{sim_err}");
+    assert!(st.success(), "sim-ecu failed: {st}\n{sim_err}");
+    assert!(
+        !sim_err.contains("without a gateway"),
+        "sim-ecu did not see the gateway: {sim_err}"
+    );
+    gw.signal(libc::SIGINT);
+    let st = gw.wait(Duration::from_secs(20));
+    let gw_err = std::fs::read_to_string(dir.path().join("run.err")).unwrap();
+    let tail: String = gw_err.lines().rev().take(6).collect::<Vec<_>>().join("\n");
+    eprintln!("{tail}");
+    assert!(st.success(), "tvgw run failed: {st}\n{gw_err}");
+    // Let candump write out what it has, then stop it.
+    std::thread::sleep(Duration::from_millis(300));
+    cd.signal(libc::SIGINT);
+    cd.wait(Duration::from_secs(10));
+    let out = std::fs::read_to_string(dir.path().join("run.out")).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("summary JSON: {e}: {out}"));
+    LoopRun {
+        dir,
+        candump: cd_path,
+        record,
+        trace,
+        summary,
+    }
+}
+
+fn offline(dir: &Path, scenario: &str, duration_s: f64) -> std::path::PathBuf {
+    let trace = dir.join("offline.csv");
+    let st = Command::new(tvgw())
+        .args([
+            "simulate",
+            "--scenario",
+            scenario,
+            "--duration-s",
+            &duration_s.to_string(),
+            "--trace",
+            trace.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success(), "tvgw simulate failed");
+    trace
+}
+
+/// The trace agreement checks; returns (peak beta difference [deg], worst path error [m]).
+fn compare_with_offline(run: &LoopRun, scenario: &str, duration_s: f64) -> (f64, f64) {
+    let off = read_trace(&offline(run.dir.path(), scenario, duration_s));
+    let rt = read_trace(&run.trace);
+    let n = off["t_s"].len().min(rt["t_s"].len());
+    assert!(
+        n as f64 >= duration_s / 0.005 - 2.0,
+        "traces too short: offline {}, vcan {}",
+        off["t_s"].len(),
+        rt["t_s"].len()
+    );
+    let peak = |c: &Vec<f64>| c[..n].iter().fold(0.0f64, |m, b| m.max(b.abs()));
+    let beta_off = peak(&off["beta_rad"]).to_degrees();
+    let beta_rt = peak(&rt["beta_rad"]).to_degrees();
+    let mut worst_path = 0.0f64;
+    for i in 0..n {
+        assert!(
+            (off["t_s"][i] - rt["t_s"][i]).abs() < 1e-6,
+            "row {i}: times differ"
+        );
+        let d = (off["x_m"][i] - rt["x_m"][i]).hypot(off["y_m"][i] - rt["y_m"][i]);
+        worst_path = worst_path.max(d);
+    }
+    let peak_r_off = peak(&off["yaw_rate_radps"]).to_degrees();
+    let peak_r_rt = peak(&rt["yaw_rate_radps"]).to_degrees();
+    eprintln!(
+        "{scenario}: peak |beta| offline {beta_off:.3} deg, vcan {beta_rt:.3} deg; peak |r| \
+         offline {peak_r_off:.2} deg/s, vcan {peak_r_rt:.2} deg/s; worst path difference {worst_path:.3} m"
+    );
+    assert!(
+        beta_off > 0.3,
+        "the maneuver must excite the vehicle (peak beta {beta_off})"
+    );
+    assert!(
+        (beta_off - beta_rt).abs() < 0.5,
+        "peak |beta| offline {beta_off:.3} deg vs vcan {beta_rt:.3} deg"
+    );
+    assert!(worst_path < 0.3, "path differs by {worst_path:.3} m");
+    ((beta_off - beta_rt).abs(), worst_path)
+}
+
+/// Every frame on the bus decodes with `tvgw decode`, E2E-valid where the DBC protects it.
+fn check_decode(log: &Path, n_frames: usize) {
+    let out = Command::new(tvgw())
+        .args(["decode", log.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "tvgw decode failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut n = 0;
+    for line in text.lines() {
+        let j: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(j["name"].is_string(), "unknown frame on the bus: {line}");
+        assert!(j.get("decode_error").is_none(), "{line}");
+        assert_eq!(j["e2e"], "ok", "{line}");
+        n += 1;
+    }
+    assert_eq!(n, n_frames, "one JSON object per frame");
+}
+
+/// Every torque request frame has a valid CRC and a counter that advances by one.
+fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> usize {
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let mut checked = 0;
+    for o in [
+        Output::TorqueRequestFl,
+        Output::TorqueRequestFr,
+        Output::TorqueRequestRl,
+        Output::TorqueRequestRr,
+    ] {
+        let msg = &net.messages[map.output(o).message];
+        let mut last: Option<u8> = None;
+        for r in log.iter().filter(|r| r.frame.raw_id() == msg.id) {
+            let c = e2e::verify(msg, r.frame.data())
+                .unwrap_or_else(|e| panic!("{} at {}: {e}", msg.name, r.t_us));
+            if let Some(l) = last {
+                assert_eq!(
+                    c,
+                    e2e::counter_next(l),
+                    "{} counter at {}",
+                    msg.name,
+                    r.t_us
+                );
+            }
+            last = Some(c);
+            checked += 1;
+        }
+    }
+    checked
+}
+
+/// Gaps between consecutive status frames; returns (max gap [ms], share over 1.5 periods).
+fn check_cycle_timing(log: &[tvgw::can::candump::Record]) -> (f64, f64) {
+    let net = Network::embedded();
+    let status = &net.messages[net.message_by_name("TVGW_STATUS").unwrap()];
+    let t: Vec<u64> = log
+        .iter()
+        .filter(|r| r.frame.raw_id() == status.id)
+        .map(|r| r.t_us)
+        .collect();
+    assert!(t.len() > 100, "only {} status frames", t.len());
+    let gaps: Vec<u64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let max = *gaps.iter().max().unwrap() as f64 / 1000.0;
+    let late = gaps.iter().filter(|&&g| g > 7_500).count() as f64 / gaps.len() as f64;
+    let mean = gaps.iter().sum::<u64>() as f64 / gaps.len() as f64 / 1000.0;
+    eprintln!(
+        "status frames: {}, mean gap {mean:.3} ms, max gap {max:.3} ms, gaps over 7.5 ms {:.2} %{}",
+        t.len(),
+        late * 100.0,
+        if emulated() { " (emulated VM)" } else { "" }
+    );
+    assert!((mean - 5.0).abs() < 0.25, "mean period {mean:.3} ms");
+    if emulated() {
+        assert!(
+            max <= 15.0,
+            "a cycle was missed by more than two periods: {max} ms"
+        );
+        assert!(
+            late < 0.02,
+            "{:.2} % of the gaps over 1.5 periods",
+            late * 100.0
+        );
+    } else {
+        assert!(
+            max <= 10.0,
+            "a cycle was missed by more than one period: {max} ms"
+        );
+    }
+    (max, late)
+}
+
+fn check_replay(run: &LoopRun) {
+    let out = run.dir.path().join("replayed.log");
+    let res = Command::new(tvgw())
+        .args([
+            "replay",
+            run.record.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--check",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    eprintln!("{err}");
+    assert!(
+        res.status.success(),
+        "replay differs from the daemon: {err}"
+    );
+    assert!(err.contains(" equal, 0 missing"), "{err}");
+}
+
+fn full_check(iface: &str, scenario: &str, duration_s: f64) {
+    let run = run_loop(iface, scenario, duration_s);
+    let s = &run.summary;
+    assert_eq!(s["shutdown_complete"], true, "{s}");
+    assert_eq!(s["counters"]["tx_errors"], 0, "{s}");
+    assert_eq!(s["counters"]["rx_queue_dropped"], 0, "{s}");
+    compare_with_offline(&run, scenario, duration_s);
+    let log = read_log(&run.candump);
+    check_decode(&run.candump, log.len());
+    let torque = check_torque_e2e(&log);
+    assert!(
+        torque as f64 >= 4.0 * duration_s / 0.005 * 0.95,
+        "{torque} torque frames"
+    );
+    check_cycle_timing(&log);
+    check_replay(&run);
+}
+
+#[test]
+fn step_steer_over_vcan_matches_the_offline_simulation() {
+    let iface = vcan_iface!("step_steer_over_vcan_matches_the_offline_simulation");
+    full_check(&iface, "step-steer", 3.0);
+}
+
+#[test]
+fn double_lane_change_over_vcan_matches_the_offline_simulation() {
+    let iface = vcan_iface!("double_lane_change_over_vcan_matches_the_offline_simulation");
+    full_check(&iface, "dlc", 5.0);
+}
