@@ -8,7 +8,7 @@
 //!   interior-point solver clarabel (setup + solve, with inactive box constraints
 //!   |x_i| <= 1e6 N, as a general-purpose peer would be used);
 //! * `mpc_solve/coupled`: the Riccati solve of the coupled MPC's LQ problem (N = 10,
-//!   9 states, 4 inputs) on a real instance;
+//!   5 states, 4 inputs) on a real instance;
 //! * `controller_step/{nonpredictive,mpc,mpc_coupled}`: estimate + high level + low level +
 //!   limits for one cycle of a sinusoidal-steering run.
 
@@ -51,7 +51,7 @@ fn inputs(k: usize) -> Inputs {
 }
 
 /// A real coupled-MPC instance: the controller's own LQ problem after 150 cycles.
-fn real_coupled() -> tvgw::control::riccati::Lq<9, 4> {
+fn real_coupled() -> tvgw::control::riccati::Lq<{ tvgw::control::coupled::NX }, 4> {
     let mut c = Controller::new(
         &VehicleParams::default(),
         &ControllerParams::default(),

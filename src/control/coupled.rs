@@ -14,13 +14,17 @@
 //! ```
 //!
 //! with the stage cost of Eq 10 written on these predictions:
-//! e_k' WE e_k + dF_k' Wdf dF_k + (F_k + c_k)' WF_k (F_k + c_k) + (dF_k - dF_(k-1))' Ws (..).
+//! e_k' WE e_k + dF_k' Wdf dF_k + (F_k + c_k)' WF_k (F_k + c_k), and a Ws on the first move
+//! only, (dF_1 - dF_0)' Ws (dF_1 - dF_0) with dF_0 the previous cycle's move
+//! (`coupled_smoothness_weight`). The paper adds
+//! Ws inside the horizon "to increase the effect of future control actions on dF_1"; here the
+//! predictions carry that effect, and dropping the in-horizon term halves the state (the
+//! previous move would be 4 more states) and the solve time.
 //! WF_k stays an analytic, state-dependent quadratic weight (no inequality constraints),
 //! evaluated at the predicted forces: the free prediction plus the previous cycle's plan
 //! (shifted by one step). The problem is an unconstrained LQ problem with state
-//! x_k = (c_(k-1), dr_k, dF_(k-1)) (9) and input dF_k (4), solved in O(N) by the Riccati
-//! recursion of [`super::riccati`]. kappa = 0 removes every coupling and gives Eq 19 exactly
-//! (same boundary terms: dF_0 the previous move, Ws once in the last stage).
+//! x_k = (c_(k-1), dr_k) (5) and input dF_k (4), solved in O(N) by the Riccati recursion of
+//! [`super::riccati`]. kappa = 0 removes every coupling: with Ws = 0 that is Eq 19 exactly.
 
 use nalgebra::{SMatrix, SVector, Vector3, Vector4};
 
@@ -31,8 +35,8 @@ use super::params::{ControllerParams, MAX_HORIZON};
 use super::prediction::{lateral_force_sensitivity, predict_lagged, Prediction, Targets};
 use super::riccati::Lq;
 
-/// State dimension: c (4), dr (1), previous move (4).
-pub const NX: usize = 9;
+/// State dimension: c (4), dr (1).
+pub const NX: usize = 5;
 /// Input dimension: dF (4).
 pub const NU: usize = 4;
 
@@ -134,14 +138,12 @@ impl CoupledMpc {
         let agz = Vector4::new(af[(2, 0)], af[(2, 1)], af[(2, 2)], af[(2, 3)]);
         let we = cy.weights.we;
         let wdf = cy.weights.wdf;
-        let ws = SMatrix::<f64, 4, 4>::identity() * p.smoothness_weight;
+        let ws = SMatrix::<f64, 4, 4>::identity() * p.coupled_smoothness_weight;
 
-        // Selectors: c = Cx x + u, dr = e_dr' x, u_prev = Ux x.
+        // Selectors: c = Cx x + u, dr = e_dr' x.
         let mut cx = SMatrix::<f64, 4, NX>::zeros();
-        let mut ux = SMatrix::<f64, 4, NX>::zeros();
         for i in 0..4 {
             cx[(i, i)] = kappa;
-            ux[(i, 5 + i)] = 1.0;
         }
         let mut e_dr = SVector::<f64, NX>::zeros();
         e_dr[4] = 1.0;
@@ -149,9 +151,9 @@ impl CoupledMpc {
         let gm = af * cx + h * e_dr.transpose();
         let at_we = af.transpose() * we;
         let gt_we = gm.transpose() * we;
-        let r_base = at_we * af + wdf + ws;
-        let q_base = gt_we * gm + ux.transpose() * ws * ux;
-        let s_base = at_we * gm - ws * ux;
+        let r_base = at_we * af + wdf;
+        let q_base = gt_we * gm;
+        let s_base = at_we * gm;
 
         // Dynamics (the same every stage).
         let mut am = SMatrix::<f64, NX, NX>::zeros();
@@ -159,7 +161,6 @@ impl CoupledMpc {
         for i in 0..4 {
             am[(i, i)] = kappa;
             bm[(i, i)] = 1.0;
-            bm[(5 + i, i)] = 1.0;
         }
         let drow = agz.transpose() * cx * (kappa * beta);
         for j in 0..NX {
@@ -193,14 +194,15 @@ impl CoupledMpc {
             st.r = r_base + w;
             st.qv = -(gt_we * e) + cx.transpose() * (w * f);
             st.rv = -(at_we * e) + w * f;
+            if k == 0 {
+                // (dF_1 - dF_0)' Ws (dF_1 - dF_0), dF_0 known.
+                st.r += ws;
+                st.rv -= ws * cy.df0;
+            }
             st.a = am;
             st.b = bm;
         }
-        let mut x1 = SVector::<f64, NX>::zeros();
-        for i in 0..4 {
-            x1[5 + i] = cy.df0[i];
-        }
-        self.lq.x1 = x1;
+        self.lq.x1 = SVector::<f64, NX>::zeros();
         if !self.lq.solve() {
             self.clear_plan();
             return None;
@@ -272,6 +274,7 @@ mod tests {
     fn without_coupling_it_is_the_papers_eq19() {
         let p = ControllerParams {
             coupling: 0.0,
+            smoothness_weight: 0.0,
             coupled_motor_lag: false,
             coupled_penalty_gain: 100.0,
             coupled_penalty_exponent: 6,
@@ -279,7 +282,7 @@ mod tests {
             penalty_exponent: 6,
             ..Default::default()
         };
-        let df0 = Vector4::new(4.0, -6.0, 3.0, -5.0);
+        let df0 = Vector4::zeros();
         let (mpc, df) = solve_coupled(&p, &df0);
         let (g, est, t) = cornering();
         let w = Weights::new(p.error_weight, p.effort_weight);

@@ -67,16 +67,23 @@ pub struct ControllerParams {
     /// improves: 80000 (Iz / P = 58 ms) had the lowest yaw-rate error in the step steer and
     /// the limit lane changes of the tuning runs.
     pub coupled_yaw_gain: f64,
-    /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty w = gamma (rho^2)^n. The
-    /// penalty's pull on a wheel is w (F + c), set against the error drive Af' WE E (about
-    /// 0.8 E per wheel, E of a few kNm at the limit), not against Wdf alone: with F about
-    /// 1 kN it acts once w is of order 1. gamma 5, n 12 give w = 0.02 at rho = 0.8, 0.4 at
-    /// 0.9 and 5 at 1: negligible below 0.8, comparable to the yaw demand at saturation.
-    /// Gamma of 20 and more (and the 80..150 the diagonal comparison suggests) removed the
-    /// stabilising moment when all four tires saturate and spun the car at the limit.
+    /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty w = gamma (rho^2)^n.
+    /// Scale: the penalty's pull on a wheel is w (F + c), set against the error drive
+    /// Af' WE E (about 0.8 E per wheel, E of a few kNm at the limit), not against Wdf alone;
+    /// with F about 1 kN it acts once w is of order 1 (gamma 1..5 with n = 12: w of 0.02..0.1
+    /// at rho 0.8, 1..5 at rho 1). In the closed loop on our plant every acting penalty made
+    /// the limit lane changes worse: gamma 5 spun the car at mu 0.5 (peak beta 20 deg),
+    /// gamma >= 20 at mu 0.75, because it takes the stabilising moment away exactly when all
+    /// four tires saturate. The default keeps the paper's gamma, which leaves the penalty
+    /// inactive (w = 0.006 at rho = 1), with the steeper n = 12.
     pub coupled_penalty_gain: f64,
     /// [-] `mpc-coupled` only: exponent n of the tire-capacity penalty (see above).
     pub coupled_penalty_exponent: u32,
+    /// [-] `mpc-coupled` only: scalar of Ws on the first move against the previous one,
+    /// (dF_1 - dF_0)' Ws (dF_1 - dF_0) (the coupled mode has no in-horizon Ws: its
+    /// predictions carry the effect of later moves). Default 0: 80 raised the RMS yaw-rate
+    /// error of the 110 km/h limit lane change from 2.6 to 3.9 deg/s.
+    pub coupled_smoothness_weight: f64,
     /// `mpc-coupled` only: the free prediction lets the tire forces approach the torque
     /// command with the motors' first-order lag (`vehicle.motor_time_constant_s`).
     pub coupled_motor_lag: bool,
@@ -108,8 +115,9 @@ impl Default for ControllerParams {
             derivative_cutoff_hz: 15.0,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
-            coupled_penalty_gain: 5.0,
+            coupled_penalty_gain: 0.006,
             coupled_penalty_exponent: 12,
+            coupled_smoothness_weight: 0.0,
             coupled_motor_lag: true,
         }
     }
@@ -154,6 +162,10 @@ impl ControllerParams {
         }
         require_non_negative("controller.coupled_yaw_gain", self.coupled_yaw_gain)?;
         require_non_negative("controller.coupled_penalty_gain", self.coupled_penalty_gain)?;
+        require_non_negative(
+            "controller.coupled_smoothness_weight",
+            self.coupled_smoothness_weight,
+        )?;
         if self.coupled_penalty_exponent > 32 {
             return Err(ParamError {
                 field: "controller.coupled_penalty_exponent".into(),
