@@ -51,7 +51,7 @@ fn inputs(k: usize) -> Inputs {
 }
 
 /// A real coupled-MPC instance: the controller's own LQ problem after 150 cycles.
-fn real_coupled() -> tvgw::control::riccati::Lq<{ tvgw::control::coupled::NX }, 4> {
+fn real_coupled() -> tvgw::control::coupled::CoupledMpc {
     let mut c = Controller::new(
         &VehicleParams::default(),
         &ControllerParams::default(),
@@ -60,7 +60,7 @@ fn real_coupled() -> tvgw::control::riccati::Lq<{ tvgw::control::coupled::NX }, 
     for k in 0..150 {
         c.step(&inputs(k));
     }
-    c.coupled_mpc().lq.clone()
+    c.coupled_mpc().clone()
 }
 
 /// A real Eq 19 instance: the controller's own system after 150 cycles (mid-corner).
@@ -158,17 +158,17 @@ fn bench_solve(cr: &mut Criterion) {
             black_box(x)
         })
     });
-    let mut lq = real_coupled();
-    assert!(lq.solve());
-    let (h, gv) = lq.to_dense();
+    let mut cm = real_coupled();
+    assert!(cm.solve_lq());
+    let (h, gv) = cm.lq.to_dense();
     let u = h.cholesky().expect("convex").solve(&(-gv));
     for i in 0..u.len() {
-        assert!((lq.u[i / 4][i % 4] - u[i]).abs() < 1e-9 * u.amax());
+        assert!((cm.lq.u[i / 4][i % 4] - u[i]).abs() < 1e-9 * u.amax());
     }
     g.bench_function("coupled", |bch| {
         bch.iter(|| {
-            let ok = black_box(&mut lq).solve();
-            black_box((ok, lq.u[0]))
+            let ok = black_box(&mut cm).solve_lq();
+            black_box((ok, cm.lq.u[0]))
         })
     });
     g.sample_size(20);

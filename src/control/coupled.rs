@@ -33,12 +33,66 @@ use super::estimator::Estimate;
 use super::model::Geometry;
 use super::params::{ControllerParams, MAX_HORIZON};
 use super::prediction::{lateral_force_sensitivity, predict_lagged, Prediction, Targets};
-use super::riccati::Lq;
+use super::riccati::{Lq, Products};
 
 /// State dimension: c (4), dr (1).
 pub const NX: usize = 5;
 /// Input dimension: dF (4).
 pub const NU: usize = 4;
+
+/// The structure of the coupled dynamics, x = (c, dr):
+/// A = [kappa I, 0; d', phi], B = [I; b'], the same at every stage.
+#[derive(Clone, Copy, Debug)]
+struct Structure {
+    kappa: f64,
+    d: Vector4<f64>,
+    phi: f64,
+    b: Vector4<f64>,
+}
+
+fn drow_c(drow: &SMatrix<f64, 1, NX>) -> Vector4<f64> {
+    Vector4::new(drow[0], drow[1], drow[2], drow[3])
+}
+
+impl Structure {
+    /// A'PA, B'PB, B'PA, A'p, B'p from the blocks of P = [P11, p12; p12', p22] and
+    /// p = (p1, p2): outer products instead of 5x5 matrix products.
+    fn products(&self, pm: &SMatrix<f64, NX, NX>, pv: &SVector<f64, NX>) -> Products<NX, NU> {
+        let (k, d, phi, b) = (self.kappa, self.d, self.phi, self.b);
+        let p11: SMatrix<f64, 4, 4> = pm.fixed_view::<4, 4>(0, 0).into();
+        let p12: Vector4<f64> = pm.fixed_view::<4, 1>(0, 4).into();
+        let p22 = pm[(4, 4)];
+        let p1: Vector4<f64> = pv.fixed_rows::<4>(0).into();
+        let p2 = pv[4];
+        // Rows of PA: top (4x5) = [k P11 + p12 d', phi p12], bottom = [k p12' + p22 d', phi p22].
+        let pa_top = p11 * k + p12 * d.transpose();
+        let pa_bot = p12 * k + d * p22; // as a column: (k p12' + p22 d')'
+        let mut apa = SMatrix::<f64, NX, NX>::zeros();
+        let apa11 = pa_top * k + d * pa_bot.transpose();
+        let apa12 = (p12 * k + d * p22) * phi;
+        apa.fixed_view_mut::<4, 4>(0, 0).copy_from(&apa11);
+        apa.fixed_view_mut::<4, 1>(0, 4).copy_from(&apa12);
+        apa.fixed_view_mut::<1, 4>(4, 0)
+            .copy_from(&apa12.transpose());
+        apa[(4, 4)] = phi * phi * p22;
+        let bpb = p11 + p12 * b.transpose() + b * p12.transpose() + b * b.transpose() * p22;
+        let mut bpa = SMatrix::<f64, NU, NX>::zeros();
+        bpa.fixed_view_mut::<4, 4>(0, 0)
+            .copy_from(&(pa_top + b * pa_bot.transpose()));
+        bpa.fixed_view_mut::<4, 1>(0, 4)
+            .copy_from(&((p12 + b * p22) * phi));
+        let mut ap = SVector::<f64, NX>::zeros();
+        ap.fixed_rows_mut::<4>(0).copy_from(&(p1 * k + d * p2));
+        ap[4] = phi * p2;
+        Products {
+            apa,
+            bpb,
+            bpa,
+            ap,
+            bp: p1 + b * p2,
+        }
+    }
+}
 
 /// The coupled MPC's workspace and its plan from the previous cycle.
 #[derive(Clone, Debug)]
@@ -53,6 +107,8 @@ pub struct CoupledMpc {
     plan_dr: [f64; MAX_HORIZON],
     /// [-] predicted rho^2 per step and wheel at the planned forces (last cycle).
     pub rho2: [Vector4<f64>; MAX_HORIZON],
+    /// The last problem's dynamics structure.
+    structure: Structure,
 }
 
 impl Default for CoupledMpc {
@@ -63,6 +119,12 @@ impl Default for CoupledMpc {
             plan_c: [Vector4::zeros(); MAX_HORIZON],
             plan_dr: [0.0; MAX_HORIZON],
             rho2: [Vector4::zeros(); MAX_HORIZON],
+            structure: Structure {
+                kappa: 0.0,
+                d: Vector4::zeros(),
+                phi: 1.0,
+                b: Vector4::zeros(),
+            },
         }
     }
 }
@@ -92,6 +154,14 @@ impl CoupledMpc {
     pub fn clear_plan(&mut self) {
         self.plan_c = [Vector4::zeros(); MAX_HORIZON];
         self.plan_dr = [0.0; MAX_HORIZON];
+    }
+
+    /// Solve the stored LQ problem (built by [`CoupledMpc::solve`]) with the structured
+    /// Riccati recursion; `false` if it failed. The controller's solve, exposed for
+    /// benchmarks.
+    pub fn solve_lq(&mut self) -> bool {
+        let st = self.structure;
+        self.lq.solve_with(|_, pm, pv| st.products(pm, pv))
     }
 
     /// Build and solve this cycle's problem; dF_1, or `None` if it could not be solved.
@@ -203,7 +273,13 @@ impl CoupledMpc {
             st.b = bm;
         }
         self.lq.x1 = SVector::<f64, NX>::zeros();
-        if !self.lq.solve() {
+        self.structure = Structure {
+            kappa,
+            d: drow_c(&drow),
+            phi,
+            b: brow,
+        };
+        if !self.solve_lq() {
             self.clear_plan();
             return None;
         }
@@ -328,6 +404,19 @@ mod tests {
             }
             let rel = err / u.amax();
             assert!(rel < 1e-9, "gamma {gamma} kappa {kappa}: {rel}");
+        }
+    }
+
+    #[test]
+    fn structured_products_equal_the_dense_ones() {
+        let p = ControllerParams::default();
+        let (mpc, _) = solve_coupled(&p, &Vector4::new(1.0, -1.0, 1.0, -1.0));
+        let mut lq = mpc.lq.clone();
+        let structured = mpc.lq.u;
+        assert!(lq.solve());
+        for k in 0..lq.n {
+            let d = (lq.u[k] - structured[k]).abs().max();
+            assert!(d <= 1e-9 * structured[0].abs().max(), "step {k}: {d}");
         }
     }
 

@@ -81,9 +81,51 @@ impl<const NX: usize, const NU: usize> Default for Lq<NX, NU> {
     }
 }
 
+/// The products of the value function with the dynamics that one backward step needs:
+/// A'PA, B'PB, B'PA, A'p, B'p. A caller whose A and B have structure can compute them
+/// faster than the dense products of [`Lq::solve`].
+#[derive(Clone, Copy, Debug)]
+pub struct Products<const NX: usize, const NU: usize> {
+    /// A' P A.
+    pub apa: SMatrix<f64, NX, NX>,
+    /// B' P B.
+    pub bpb: SMatrix<f64, NU, NU>,
+    /// B' P A.
+    pub bpa: SMatrix<f64, NU, NX>,
+    /// A' p.
+    pub ap: SVector<f64, NX>,
+    /// B' p.
+    pub bp: SVector<f64, NU>,
+}
+
+/// The dense products (any A, B).
+pub fn dense_products<const NX: usize, const NU: usize>(
+    st: &Stage<NX, NU>,
+    p: &SMatrix<f64, NX, NX>,
+    pv: &SVector<f64, NX>,
+) -> Products<NX, NU> {
+    let pa = p * st.a;
+    let pb = p * st.b;
+    Products {
+        apa: st.a.transpose() * pa,
+        bpb: st.b.transpose() * pb,
+        bpa: st.b.transpose() * pa,
+        ap: st.a.transpose() * pv,
+        bp: st.b.transpose() * pv,
+    }
+}
+
 impl<const NX: usize, const NU: usize> Lq<NX, NU> {
     /// Backward recursion and forward pass; `false` when some Quu is not positive definite.
     pub fn solve(&mut self) -> bool {
+        self.solve_with(dense_products)
+    }
+
+    /// As [`Lq::solve`], with the caller's `products` (for structured A and B).
+    pub fn solve_with<F>(&mut self, products: F) -> bool
+    where
+        F: Fn(&Stage<NX, NU>, &SMatrix<f64, NX, NX>, &SVector<f64, NX>) -> Products<NX, NU>,
+    {
         let n = self.n;
         if n == 0 || n > MAX_HORIZON {
             return false;
@@ -92,13 +134,12 @@ impl<const NX: usize, const NU: usize> Lq<NX, NU> {
         let mut pv = SVector::<f64, NX>::zeros();
         for k in (0..n).rev() {
             let st = &self.stages[k];
-            let pa = p * st.a;
-            let pb = p * st.b;
-            let qxx = st.q + st.a.transpose() * pa;
-            let quu = st.r + st.b.transpose() * pb;
-            let qux = st.s + st.b.transpose() * pa;
-            let qx = st.qv + st.a.transpose() * pv;
-            let qu = st.rv + st.b.transpose() * pv;
+            let pr = products(st, &p, &pv);
+            let qxx = st.q + pr.apa;
+            let quu = st.r + pr.bpb;
+            let qux = st.s + pr.bpa;
+            let qx = st.qv + pr.ap;
+            let qu = st.rv + pr.bp;
             let Some(chol) = quu.cholesky() else {
                 return false;
             };
