@@ -51,7 +51,7 @@ impl<const B: usize> Default for BlockTridiagonal<B> {
 }
 
 /// Cholesky factor of a small SPD matrix (lower triangle), `None` if not positive definite.
-fn cholesky<const B: usize>(a: &SMatrix<f64, B, B>) -> Option<SMatrix<f64, B, B>> {
+pub(crate) fn cholesky<const B: usize>(a: &SMatrix<f64, B, B>) -> Option<SMatrix<f64, B, B>> {
     let mut l = SMatrix::<f64, B, B>::zeros();
     for j in 0..B {
         let mut d = a[(j, j)];
@@ -76,7 +76,10 @@ fn cholesky<const B: usize>(a: &SMatrix<f64, B, B>) -> Option<SMatrix<f64, B, B>
 }
 
 /// y = L^-1 b (forward substitution).
-fn solve_lower<const B: usize>(l: &SMatrix<f64, B, B>, b: &SVector<f64, B>) -> SVector<f64, B> {
+pub(crate) fn solve_lower<const B: usize>(
+    l: &SMatrix<f64, B, B>,
+    b: &SVector<f64, B>,
+) -> SVector<f64, B> {
     let mut y = *b;
     for i in 0..B {
         let mut s = y[i];
@@ -89,7 +92,10 @@ fn solve_lower<const B: usize>(l: &SMatrix<f64, B, B>, b: &SVector<f64, B>) -> S
 }
 
 /// x = L^-T y (backward substitution with the transpose).
-fn solve_lower_t<const B: usize>(l: &SMatrix<f64, B, B>, y: &SVector<f64, B>) -> SVector<f64, B> {
+pub(crate) fn solve_lower_t<const B: usize>(
+    l: &SMatrix<f64, B, B>,
+    y: &SVector<f64, B>,
+) -> SVector<f64, B> {
     let mut x = *y;
     for i in (0..B).rev() {
         let mut s = x[i];

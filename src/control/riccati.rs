@@ -15,6 +15,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use super::block_solver::{cholesky, solve_lower, solve_lower_t};
 use super::params::MAX_HORIZON;
 
 /// One stage's cost and dynamics.
@@ -140,11 +141,16 @@ impl<const NX: usize, const NU: usize> Lq<NX, NU> {
             let qux = st.s + pr.bpa;
             let qx = st.qv + pr.ap;
             let qu = st.rv + pr.bp;
-            let Some(chol) = quu.cholesky() else {
+            let Some(l) = cholesky(&quu) else {
                 return false;
             };
-            let gain = -chol.solve(&qux);
-            let ff = -chol.solve(&qu);
+            let mut gain = SMatrix::<f64, NU, NX>::zeros();
+            for j in 0..NX {
+                let col: SVector<f64, NU> = qux.column(j).into();
+                let y = solve_lower(&l, &col);
+                gain.set_column(j, &(-solve_lower_t(&l, &y)));
+            }
+            let ff = -solve_lower_t(&l, &solve_lower(&l, &qu));
             p = qxx + qux.transpose() * gain;
             // Keep P exactly symmetric against rounding.
             p = (p + p.transpose()) * 0.5;
