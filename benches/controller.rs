@@ -11,6 +11,22 @@
 //!   5 states, 4 inputs) on a real instance;
 //! * `controller_step/{nonpredictive,mpc,mpc_coupled}`: estimate + high level + low level +
 //!   limits for one cycle of a sinusoidal-steering run.
+//!
+//! Medians of one run on a 2-core machine shared with other builds (load average 10, so
+//! absolute times are inflated; compare the ratios, measured side by side):
+//!
+//! | benchmark | median | ratio |
+//! |---|---|---|
+//! | mpc_solve/block_tridiagonal | 2.23 us | 1 |
+//! | mpc_solve/dense_cholesky | 14.9 us | 6.7x slower |
+//! | mpc_solve/clarabel | 736 us | 330x slower |
+//! | mpc_solve/coupled | 3.93 us | 1.76x the paper's solve |
+//! | controller_step/nonpredictive | 1.19 us | |
+//! | controller_step/mpc | 3.48 us | |
+//! | controller_step/mpc_coupled | 9.06 us | |
+//!
+//! In a quieter run (load 6.6) the block solve took 1.58 us, dense 13.9 us (8.8x), clarabel
+//! 633 us (400x).
 
 use std::time::Duration;
 
