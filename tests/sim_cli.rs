@@ -1,0 +1,175 @@
+//! `tvgw simulate` end to end: the README's command with embedded defaults, the trace and
+//! figure files, the user's steering profile and path, and errors that name what is wrong.
+
+use std::process::Command;
+
+fn tvgw(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
+        .args(args)
+        .output()
+        .expect("run tvgw");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn dlc_with_no_other_arguments_runs_on_embedded_defaults() {
+    let (ok, out, err) = tvgw(&["simulate", "--scenario", "dlc"]);
+    assert!(ok, "{err}");
+    assert!(out.starts_with("dlc mpc: peak |beta|"), "{out}");
+    assert!(
+        out.contains("rho2_max") && out.contains("RMS yaw-rate error"),
+        "{out}"
+    );
+    assert!(out.contains("lanes"), "{out}");
+}
+
+#[test]
+fn compare_writes_one_trace_per_controller_and_a_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("step.csv");
+    let plot = dir.path().join("step.svg");
+    let (ok, out, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "step-steer",
+        "--duration-s",
+        "2",
+        "--compare",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(out.lines().count(), 3, "{out}");
+    for m in ["off", "nonpredictive", "mpc"] {
+        let text = std::fs::read_to_string(dir.path().join(format!("step-{m}.csv"))).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        for c in [
+            "t_s",
+            "x_m",
+            "y_m",
+            "psi_rad",
+            "vx_mps",
+            "vy_mps",
+            "yaw_rate_radps",
+            "yaw_rate_ref_radps",
+            "beta_rad",
+            "ax_mps2",
+            "ay_mps2",
+            "steer_wheel_deg",
+            "torque_fl_nm",
+            "torque_fr_nm",
+            "torque_rl_nm",
+            "torque_rr_nm",
+            "rho2_fl",
+            "rho2_fr",
+            "rho2_rl",
+            "rho2_rr",
+            "rho2_max",
+        ] {
+            assert!(header.contains(&c), "{m}: missing {c}");
+        }
+        // One row per 5 ms over 2 s, plus the row at t = 0.
+        assert_eq!(lines.count(), 401, "{m}");
+    }
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.contains("Yaw rate"),
+        "not the figure"
+    );
+}
+
+#[test]
+fn png_figures_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("dlc.png");
+    let (ok, _, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "dlc",
+        "--duration-s",
+        "1",
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let bytes = std::fs::read(&plot).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+}
+
+#[test]
+fn path_driver_follows_a_user_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("path.csv");
+    std::fs::write(&path, "x_m,y_m\n0,0\n50,0\n110,3\n800,3\n").unwrap();
+    let trace = dir.path().join("t.csv");
+    let (ok, _, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "path",
+        "--path",
+        path.to_str().unwrap(),
+        "--speed-kph",
+        "60",
+        "--duration-s",
+        "12",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let last: Vec<f64> = text
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    // Columns 1 and 2: x_m, y_m. Well past the offset the car runs on the new line.
+    assert!(last[1] > 150.0, "x {}", last[1]);
+    assert!((last[2] - 3.0).abs() < 0.2, "y {}", last[2]);
+}
+
+#[test]
+fn bad_inputs_name_what_is_wrong() {
+    let (ok, _, err) = tvgw(&["simulate", "--scenario", "profile"]);
+    assert!(!ok && err.contains("--steer-profile"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "t_s,steer_wheel_deg\n0,0\n1,ten\n").unwrap();
+    let (ok, _, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "profile",
+        "--steer-profile",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("bad.csv:3") && err.contains("`ten`"),
+        "{err}"
+    );
+    let (ok, _, err) = tvgw(&["simulate", "--scenario", "dlc", "--mu", "7"]);
+    assert!(!ok && err.contains("--mu"), "{err}");
+    let (ok, _, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "dlc",
+        "--plot",
+        dir.path().join("x.gif").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("gif"), "{err}");
+    let (ok, _, err) = tvgw(&[
+        "simulate",
+        "--scenario",
+        "dlc",
+        "--vehicle",
+        "/nonexistent.toml",
+    ]);
+    assert!(!ok && err.contains("nonexistent.toml"), "{err}");
+}
