@@ -164,6 +164,19 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // A figure format we cannot write is an error before minutes of simulation, not after.
+    if let Some(p) = &args.opts.plot {
+        let ext = p
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        if ext != "svg" && ext != "png" {
+            anyhow::bail!(
+                "{}: unknown figure format `{ext}` (use .svg or .png)",
+                p.display()
+            );
+        }
+    }
     let s = setup(args.scenario, &args.opts)?;
     let modes: Vec<Mode> = if args.compare {
         vec![Mode::Off, Mode::Nonpredictive, Mode::Mpc]
