@@ -303,8 +303,8 @@ impl Summary {
             Some(l) if l.in_lanes() => ", in lanes".into(),
             Some(l) if !l.reached_end => ", did not reach the last gate".into(),
             Some(l) => format!(
-                ", left the lanes (gate {}, at {:.2} s, worst {:.2} m out)",
-                l.first_violation.map_or(0, |v| v.1 + 1),
+                ", left the lanes (first in section {} at {:.2} s, worst {:.2} m out)",
+                l.first_violation.map_or(0, |v| v.1),
                 l.first_violation.map_or(0.0, |v| v.0),
                 l.worst_excursion_m
             ),

@@ -61,6 +61,8 @@ pub struct ScenarioOptions {
 /// vehicle is between `x0_m` and `x1_m`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gate {
+    /// Which section of the course, for messages (ISO 3888-2: 1, 3, 5).
+    pub section: u8,
     /// [m] start of the section along x.
     pub x0_m: f64,
     /// [m] end of the section along x.
@@ -93,18 +95,21 @@ impl Course {
         Course {
             gates: vec![
                 Gate {
+                    section: 1,
                     x0_m: x[0],
                     x1_m: x[1],
                     y_right_m: -w1 / 2.0,
                     y_left_m: w1 / 2.0,
                 },
                 Gate {
+                    section: 3,
                     x0_m: x[2],
                     x1_m: x[3],
                     y_right_m: y3_right,
                     y_left_m: y3_right + w3,
                 },
                 Gate {
+                    section: 5,
                     x0_m: x[4],
                     x1_m: x[5],
                     y_right_m: -w5 / 2.0,
@@ -135,8 +140,8 @@ impl Course {
 pub struct LaneScore {
     /// [m] largest distance by which a wheel was outside a gate (0: clean run).
     pub worst_excursion_m: f64,
-    /// [s] first time a wheel was outside a gate, and which gate (0-based).
-    pub first_violation: Option<(f64, usize)>,
+    /// [s] first time a wheel was outside a gate, and that gate's section number.
+    pub first_violation: Option<(f64, u8)>,
     /// The vehicle reached the end of the last gate.
     pub reached_end: bool,
 }
@@ -166,7 +171,7 @@ impl LaneScore {
         for (bx, by) in corners {
             let x = truth.x_m + bx * c - by * s;
             let y = truth.y_m + bx * s + by * c;
-            for (gi, g) in course.gates.iter().enumerate() {
+            for g in &course.gates {
                 if x < g.x0_m || x > g.x1_m {
                     continue;
                 }
@@ -174,7 +179,7 @@ impl LaneScore {
                 if out > 0.0 {
                     self.worst_excursion_m = self.worst_excursion_m.max(out);
                     if self.first_violation.is_none() {
-                        self.first_violation = Some((truth.t_s, gi));
+                        self.first_violation = Some((truth.t_s, g.section));
                     }
                 }
             }
@@ -346,7 +351,7 @@ mod tests {
         t.y_m = 0.5;
         t.t_s = 1.0;
         s.check(&c, &v, &t);
-        assert_eq!(s.first_violation, Some((1.0, 0)));
+        assert_eq!(s.first_violation, Some((1.0, 1)));
         assert!((s.worst_excursion_m - (0.5 + 0.95 - 1.17)).abs() < 1e-9);
         assert!(!s.in_lanes());
     }
