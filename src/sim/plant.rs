@@ -19,7 +19,7 @@
 //! `rho/2 CdA u|u|` act on the body. The per-step path allocates nothing.
 
 use super::motor::Motor;
-use super::tire::{TireAtLoad, TireParams};
+use super::tire::{Shape, TireAtLoad, TireParams};
 use super::PlantParams;
 use crate::vehicle::{VehicleParams, G};
 
@@ -111,6 +111,8 @@ pub struct Plant {
     tire: TireParams,
     /// The tire's `B x` at its peaks (constant).
     tire_peak: (f64, f64),
+    /// The tire's curve shapes against normalised slip (constant).
+    shape: Shape,
     motor: Motor,
     params: PlantParams,
     mu: f64,
@@ -155,6 +157,7 @@ impl Plant {
             fz_static: [fz_f, fz_f, fz_r, fz_r],
             tire: params.tire.clone(),
             tire_peak: params.tire.peak_bx(),
+            shape: Shape::new(&params.tire),
             motor: Motor::from_vehicle(vehicle),
             params: params.clone(),
             mu,
@@ -250,7 +253,7 @@ impl Plant {
             let kappa = (omega * self.wheel_radius - vxw) * inv_denom;
             let tan_kin = -vyw * inv_denom;
             let tan_a = s[SLIP + i];
-            let (fx, fy) = self.tires[i].forces(kappa, tan_a);
+            let (fx, fy) = self.tires[i].forces_with(&self.shape, kappa, tan_a);
             let fxb = fx * ci - fy * si;
             let fyb = fx * si + fy * ci;
             fxb_sum += fxb;
