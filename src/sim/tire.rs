@@ -19,6 +19,11 @@
 //! on either axis, superposes linearly at small slip, and at saturation lies on the friction
 //! ellipse `(Fx / Dx)^2 + (Fy / Dy)^2 <= 1` with radii `Dx`, `Dy` (the paper's Eq 5-6 capacity).
 //!
+//! Evaluation: with normalised slip the force is `D g(s)`, `g` a function of `s` alone (the
+//! load and the road cancel out of `B s x_m`), so the plant reads `g` from a table built once
+//! ([`Shape`], within 1e-8 of the peak force) instead of three arctangents and two sines per
+//! wheel and evaluation; [`TireAtLoad::forces`] computes it directly.
+//!
 //! Signs: a positive `kappa` (wheel faster than the ground) drives (+Fx); a positive `alpha`
 //! (the road moving to the wheel's right in its frame) pushes left (+Fy), ISO 8855 axes.
 
