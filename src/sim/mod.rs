@@ -11,7 +11,6 @@
 //! * [`scenario`]: the paper's maneuvers (step steer, double lane change) and user files.
 //! * [`trace`]: one row per logged step, the trace CSV of the design contract.
 //! * [`closed_loop`]: plant, driver and an ECU in one process, stepped as fast as the CPU allows.
-//! * [`map_ecu`]: a bare ECU (codec and a control law, no gateway rules) for plant studies.
 //! * [`plot`]: the paper's figures (yaw rate, sideslip, rho2_max, path with cones).
 //!
 //! Nothing here reads a clock or does I/O except [`trace`] and [`plot`] writing to a
@@ -20,7 +19,6 @@
 pub mod bus;
 pub mod closed_loop;
 pub mod driver;
-pub mod map_ecu;
 pub mod motor;
 pub mod noise;
 pub mod plant;
