@@ -14,6 +14,9 @@
 //!   timestamp order, a cycle every period (the DBC cycle time of the torque messages) from
 //!   the first input frame on.
 //!
+//! A stop marker (the pseudo-interface `tvgw-stop`, written by `--record` when the daemon
+//! began its controlled stop) requests the same stop of the replayed pipeline.
+//!
 //! The torque and status frames the replay produces are written as a candump log (`-o`, else
 //! stdout). When the log holds recorded tvgw frames, the replayed torque requests are
 //! compared with them (decoded, i.e. after quantisation) and the result printed; `--check`
@@ -31,7 +34,7 @@ use tvgw::can::candump::{Reader, Record};
 use tvgw::can::map::{Output, SignalMap};
 use tvgw::can::{CanFrame, Network};
 use tvgw::control::Mode;
-use tvgw::gateway::record::write_line;
+use tvgw::gateway::record::{write_line, STOP_MARKER_IFACE};
 use tvgw::gateway::stats::{Histogram, Percentiles};
 use tvgw::pipeline::{Gateway, TxFrames};
 
@@ -85,6 +88,8 @@ enum Item {
     Input(u64, CanFrame),
     /// One cycle: its time [us] and the frames tvgw sent in it.
     Cycle(u64, Vec<CanFrame>),
+    /// The daemon began its controlled stop here (`tvgw run --record` marks it).
+    Stop,
 }
 
 /// tvgw's own frames: (id, extended) of every message the map's outputs are in.
@@ -119,6 +124,11 @@ fn read_log(input: impl BufRead, own: &[(u32, bool)]) -> (Vec<Item>, usize, Stri
                 continue;
             }
         };
+        if rec.iface == STOP_MARKER_IFACE {
+            items.push(Item::Stop);
+            in_cycle = false;
+            continue;
+        }
         if iface.is_empty() {
             iface = rec.iface.clone();
         }
@@ -276,6 +286,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                         gw.on_frame(*t as f64 * 1e-6, f);
                         inputs += 1;
                     }
+                    Item::Stop => gw.request_shutdown(),
                     Item::Cycle(t, recorded) => {
                         let last_cycle_us = recorded
                             .iter()
@@ -296,7 +307,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .iter()
                 .filter_map(|i| match i {
                     Item::Input(t, f) => Some((*t, *f)),
-                    Item::Cycle(..) => None,
+                    Item::Cycle(..) | Item::Stop => None,
                 })
                 .collect();
             // Stable: frames with equal timestamps keep their file order.

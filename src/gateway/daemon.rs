@@ -315,7 +315,9 @@ fn cycle_thread<C: Core>(mut cx: CycleCtx<C>) -> CycleThreadResult {
         let now_s = us_to_s(now_us);
 
         // Inputs: every frame received so far, in receive order.
+        let mut newest_input_us: Option<u64> = None;
         while let Ok(item) = cx.queue.try_recv() {
+            newest_input_us = Some(item.t_us);
             cx.core.on_frame(us_to_s(item.t_us), &item.frame);
             if let Some(r) = &cx.recorder {
                 r.push(item.t_us, &item.frame);
@@ -328,6 +330,9 @@ fn cycle_thread<C: Core>(mut cx: CycleCtx<C>) -> CycleThreadResult {
             tracing::info!("controlled stop: ramping the correction to zero");
             cx.core.request_shutdown();
             shutdown_since_us = Some(now_us);
+            if let Some(r) = &cx.recorder {
+                r.push_stop(now_us);
+            }
         }
 
         out.clear();
@@ -350,7 +355,13 @@ fn cycle_thread<C: Core>(mut cx: CycleCtx<C>) -> CycleThreadResult {
                 r.push(now_us, f);
             }
         }
-        let compute_us = monotonic_ns().saturating_sub(wake.woke_ns) / 1000;
+        let done_ns = monotonic_ns();
+        let compute_us = done_ns.saturating_sub(wake.woke_ns) / 1000;
+        if let Some(t) = newest_input_us {
+            let age = cx.tb.at_mono_ns(done_ns).saturating_sub(t);
+            total.record_input_age(age);
+            interval.record_input_age(age);
+        }
         last_compute_us = u32::try_from(compute_us).unwrap_or(u32::MAX);
         let lateness_us = wake.lateness_ns() / 1000;
         total.record(lateness_us, compute_us, wake.skipped, period_us);
@@ -613,13 +624,24 @@ mod tests {
         // order, each input before the cycle that used it.
         let (written, dropped) = writer.finish().unwrap();
         assert_eq!(dropped, 0);
-        assert_eq!(written, 10 + report.stats.cycles);
+        assert_eq!(
+            written,
+            10 + report.stats.cycles + 1,
+            "inputs, frames, stop marker"
+        );
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         let inputs: Vec<&&str> = lines.iter().filter(|l| l.contains(" 010#")).collect();
         assert_eq!(inputs.len(), 10);
-        assert!(lines
+        let marker = lines
             .iter()
-            .all(|l| l.starts_with('(') && l.contains(" lo0 ")));
+            .position(|l| l.contains(" tvgw-stop 000#"))
+            .unwrap();
+        assert!(
+            lines.len() - marker <= 5,
+            "the stop begins a few cycles before the end"
+        );
+        let known = |l: &&str| l.contains(" lo0 ") || l.contains(" tvgw-stop ");
+        assert!(lines.iter().all(|l| l.starts_with('(') && known(l)));
     }
 }

@@ -12,6 +12,7 @@
 //! - [`core`]: the pipeline as the daemon's per-cycle core.
 //! - [`daemon`]: the receive, cycle and record threads, generic over the per-cycle core and
 //!   the transport; [`loopback`]: an in-process bus for tests and benchmarks.
+//! - [`vehicle`]: the simulated vehicle in real time on a transport (`tvgw sim-ecu`).
 
 pub mod clock;
 pub mod core;
@@ -21,6 +22,7 @@ pub mod record;
 pub mod rt;
 pub mod stats;
 pub mod systemd;
+pub mod vehicle;
 
 use serde::{Deserialize, Serialize};
 

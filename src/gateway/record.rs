@@ -6,6 +6,12 @@
 //! reproduce the cycle). Received frames are written under the interface name, sent ones
 //! too (candump -L does not mark direction; the sender is the DBC's). The file is written
 //! by a thread of its own: a full queue drops lines (counted), never delays a cycle.
+//!
+//! The one event that changes the pipeline's behaviour without a frame, the start of the
+//! controlled stop (SIGINT/SIGTERM), is logged as an empty frame with identifier 0 on the
+//! pseudo-interface [`STOP_MARKER_IFACE`], at the time of the cycle that began it: candump
+//! tools read it as one more frame of an unknown interface, and `tvgw replay` requests the
+//! stop there, as the daemon did.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -17,12 +23,17 @@ use std::thread::JoinHandle;
 
 use crate::can::CanFrame;
 
+/// The pseudo-interface of the stop marker line.
+pub const STOP_MARKER_IFACE: &str = "tvgw-stop";
+
 /// One log line, formatted on the writer thread.
 #[derive(Clone, Copy, Debug)]
 pub struct Entry {
     /// [us] since the Unix epoch, in the daemon's timebase.
     pub t_us: u64,
     pub frame: CanFrame,
+    /// The controlled stop begins here (the frame is ignored).
+    pub stop: bool,
 }
 
 /// Write one `candump -L` line: `(1700000000.123456) vcan0 0A0#0102...`.
@@ -72,10 +83,24 @@ pub struct Recorder {
 impl Recorder {
     /// Queue one line; a full queue drops it.
     pub fn push(&self, t_us: u64, frame: &CanFrame) {
-        match self.tx.try_send(Entry {
+        self.send(Entry {
             t_us,
             frame: *frame,
-        }) {
+            stop: false,
+        });
+    }
+
+    /// Mark the start of the controlled stop.
+    pub fn push_stop(&self, t_us: u64) {
+        self.send(Entry {
+            t_us,
+            frame: CanFrame::default(),
+            stop: true,
+        });
+    }
+
+    fn send(&self, e: Entry) {
+        match self.tx.try_send(e) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -113,7 +138,11 @@ fn writer(rx: Receiver<Entry>, mut w: BufWriter<File>, iface: &str) -> io::Resul
     let mut n = 0;
     // Ends when the cycle thread drops its Recorder.
     for e in rx {
-        write_line(&mut w, iface, e.t_us, &e.frame)?;
+        if e.stop {
+            write_line(&mut w, STOP_MARKER_IFACE, e.t_us, &CanFrame::default())?;
+        } else {
+            write_line(&mut w, iface, e.t_us, &e.frame)?;
+        }
         n += 1;
     }
     w.flush()?;

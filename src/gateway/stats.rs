@@ -146,6 +146,9 @@ pub struct CycleStats {
     /// Cycles whose frames left after the next deadline (lateness plus compute over a
     /// period).
     pub overruns: u64,
+    /// [us] from the arrival of the newest input frame a cycle used to the moment its torque
+    /// frames had left: the sampling delay (up to a period) plus wake-up lateness and compute.
+    pub input_to_tx: Histogram,
 }
 
 impl CycleStats {
@@ -160,8 +163,14 @@ impl CycleStats {
         }
     }
 
+    /// Record the age [us] of the newest input at the moment the cycle's frames had left.
+    pub fn record_input_age(&mut self, us: u64) {
+        self.input_to_tx.record(us);
+    }
+
     /// Forget everything (the `--stats` interval restarts).
     pub fn clear(&mut self) {
+        self.input_to_tx.clear();
         self.compute.clear();
         self.jitter.clear();
         self.cycles = 0;
@@ -177,6 +186,7 @@ impl CycleStats {
             overruns: self.overruns,
             compute: Percentiles::from(&self.compute),
             jitter: Percentiles::from(&self.jitter),
+            input_to_tx: Percentiles::from(&self.input_to_tx),
         }
     }
 }
@@ -189,14 +199,16 @@ pub struct StatsSummary {
     pub overruns: u64,
     pub compute: Percentiles,
     pub jitter: Percentiles,
+    pub input_to_tx: Percentiles,
 }
 
 impl fmt::Display for StatsSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "cycles {}, missed deadlines {}, overruns {}; compute {}; wake-up jitter {}",
-            self.cycles, self.missed, self.overruns, self.compute, self.jitter
+            "cycles {}, missed deadlines {}, overruns {}; compute {}; wake-up jitter {}; \
+             newest input to torque frames sent {}",
+            self.cycles, self.missed, self.overruns, self.compute, self.jitter, self.input_to_tx
         )
     }
 }

@@ -1,0 +1,156 @@
+//! The daemon and the real-time vehicle in one process, joined by the in-process loopback
+//! bus (no kernel CAN needed, so this runs on every host): the same threads, deadline loop,
+//! record and controlled stop as `tvgw run` + `tvgw sim-ecu`, only the transport differs.
+//!
+//! Checks: the real-time run agrees with the deterministic offline closed loop of the same
+//! scenario (peak |beta| within 0.5 deg, path within 0.3 m), and `tvgw replay` of the
+//! daemon's record reproduces every torque request the daemon sent.
+
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use tvgw::can::map::SignalMap;
+use tvgw::can::Network;
+use tvgw::config::Config;
+use tvgw::control::Mode;
+use tvgw::gateway::core::PipelineCore;
+use tvgw::gateway::daemon::{self, DaemonOptions, Transport};
+use tvgw::gateway::systemd::Systemd;
+use tvgw::gateway::{loopback, record, vehicle};
+use tvgw::pipeline::Gateway;
+use tvgw::sim::closed_loop::{self, SimVehicle};
+use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+
+fn scenario(cfg: &Config, duration_s: f64) -> Scenario {
+    Scenario::build(
+        ScenarioName::StepSteer,
+        &cfg.vehicle,
+        ScenarioOptions {
+            duration_s: Some(duration_s),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
+    let cfg = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let duration_s = 2.5;
+
+    // Offline: the deterministic closed loop (what `tvgw simulate` runs).
+    let mut offline_gw = Gateway::new(&cfg, net.clone(), map.clone(), Mode::Mpc).unwrap();
+    let offline = closed_loop::run(
+        SimVehicle::new(
+            &cfg.vehicle,
+            &cfg.plant,
+            scenario(&cfg, duration_s),
+            &net,
+            &map,
+        )
+        .unwrap(),
+        &mut offline_gw,
+    );
+
+    // Real time: daemon and vehicle on a two-node loopback bus.
+    let mut nodes = loopback::bus(2, Duration::from_millis(20));
+    let car: Arc<dyn Transport> = Arc::new(nodes.pop().unwrap());
+    let ecu: Arc<dyn Transport> = Arc::new(nodes.pop().unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let rec_path = dir.path().join("record.log");
+    let (recorder, writer) = record::start(&rec_path, "lo0", 8192).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let gw = Gateway::new(&cfg, net.clone(), map.clone(), Mode::Mpc).unwrap();
+    let daemon = {
+        let (stop, params) = (stop.clone(), cfg.gateway.clone());
+        std::thread::spawn(move || {
+            daemon::run(
+                PipelineCore::new(gw),
+                ecu.clone(),
+                ecu,
+                DaemonOptions {
+                    params,
+                    stats: false,
+                    recorder: Some(recorder),
+                    stop,
+                    max_cycles: None,
+                    systemd: Systemd::from_env(),
+                },
+            )
+        })
+    };
+    let run = vehicle::run(
+        SimVehicle::new(
+            &cfg.vehicle,
+            &cfg.plant,
+            scenario(&cfg, duration_s),
+            &net,
+            &map,
+        )
+        .unwrap(),
+        &net,
+        &map,
+        &cfg.vehicle,
+        car,
+        vehicle::VehicleOptions {
+            wait_s: 10.0,
+            no_wait: false,
+            stop: Arc::new(AtomicBool::new(false)),
+        },
+    )
+    .unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let report = daemon.join().unwrap().unwrap();
+    let (written, dropped) = writer.finish().unwrap();
+    assert!(run.saw_gateway);
+    assert!(report.shutdown_complete);
+    assert_eq!(dropped, 0);
+    assert!(written > 1000);
+    eprintln!("daemon: {}", report.stats);
+    eprintln!(
+        "vehicle: slipped {} steps, caught up {}, lateness {}",
+        run.slipped, run.caught_up, run.lateness
+    );
+
+    let n = offline.rows.len().min(run.rows.len());
+    assert!(n as f64 >= duration_s / 0.005, "{n} rows");
+    let peak = |rows: &[tvgw::sim::trace::TraceRow]| {
+        rows[..n]
+            .iter()
+            .fold(0.0f64, |m, r| m.max(r.truth.beta_rad.abs()))
+            .to_degrees()
+    };
+    let (b_off, b_rt) = (peak(&offline.rows), peak(&run.rows));
+    let worst_path = (0..n)
+        .map(|i| {
+            let (a, b) = (&offline.rows[i].truth, &run.rows[i].truth);
+            (a.x_m - b.x_m).hypot(a.y_m - b.y_m)
+        })
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "step-steer {duration_s} s: peak |beta| offline {b_off:.3} deg, loopback real time \
+         {b_rt:.3} deg; worst path difference {worst_path:.3} m"
+    );
+    assert!(b_off > 0.3);
+    assert!((b_off - b_rt).abs() < 0.5, "{b_off} vs {b_rt}");
+    assert!(worst_path < 0.3, "path differs by {worst_path:.3} m");
+
+    // The record replays to exactly what the daemon sent.
+    let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
+        .args([
+            "replay",
+            rec_path.to_str().unwrap(),
+            "-o",
+            dir.path().join("replayed.log").to_str().unwrap(),
+            "--check",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{err}");
+    assert!(out.status.success(), "{err}");
+}
