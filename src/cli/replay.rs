@@ -164,6 +164,7 @@ fn read_log(input: impl BufRead, own: &[(u32, bool)]) -> (Vec<Item>, usize, Stri
 struct TorqueDecoder {
     wheels: Vec<(u32, bool, usize, tvgw::can::map::Binding)>,
     status: (u32, bool, tvgw::can::map::Binding),
+    faults: tvgw::can::map::Binding,
 }
 
 impl TorqueDecoder {
@@ -188,6 +189,7 @@ impl TorqueDecoder {
         TorqueDecoder {
             wheels,
             status: (m.id, m.extended, b),
+            faults: map.output(Output::StatusFaults),
         }
     }
 
@@ -203,8 +205,17 @@ impl TorqueDecoder {
         Some((*w, b.to_si(values[b.signal])))
     }
 
-    /// CYCLE_TIME_US of a recorded status frame.
-    fn cycle_time_us(&self, net: &Network, f: &CanFrame, values: &mut Vec<f64>) -> Option<u32> {
+    /// The `last_cycle_us` the daemon passed for the cycle of a recorded status frame. The
+    /// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4095 us); the
+    /// pipeline uses it for that field and for FAULT_DEADLINE (over one period), so a
+    /// saturated value with FAULT_DEADLINE set stands for "more than a period".
+    fn cycle_time_us(
+        &self,
+        net: &Network,
+        f: &CanFrame,
+        values: &mut Vec<f64>,
+        period_us: u64,
+    ) -> Option<u32> {
         let (id, ext, b) = &self.status;
         if f.raw_id() != *id || f.is_extended() != *ext {
             return None;
@@ -214,7 +225,16 @@ impl TorqueDecoder {
         values.resize(msg.signals.len(), f64::NAN);
         msg.decode(f.data(), values).ok()?;
         let v = b.to_si(values[b.signal]);
-        (v.is_finite() && v >= 0.0).then(|| v.round().min(f64::from(u32::MAX)) as u32)
+        let us = (v.is_finite() && v >= 0.0).then(|| v.round().min(f64::from(u32::MAX)) as u32)?;
+        let faults = if self.faults.message == b.message {
+            self.faults.to_si(values[self.faults.signal])
+        } else {
+            f64::NAN
+        };
+        let deadline = faults.is_finite()
+            && (faults as u64) & u64::from(tvgw::can::status::FAULT_DEADLINE) != 0;
+        let over = u32::try_from(period_us + 1).unwrap_or(u32::MAX);
+        Some(if deadline { us.max(over) } else { us })
     }
 }
 
@@ -290,7 +310,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     Item::Cycle(t, recorded) => {
                         let last_cycle_us = recorded
                             .iter()
-                            .find_map(|f| decoder.cycle_time_us(&net, f, &mut values))
+                            .find_map(|f| decoder.cycle_time_us(&net, f, &mut values, period_us))
                             .unwrap_or(0);
                         let start = pending_inputs_since.take().unwrap_or_else(Instant::now);
                         gw.cycle(*t as f64 * 1e-6, last_cycle_us, &mut tx);
