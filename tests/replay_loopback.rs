@@ -100,6 +100,7 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
             wait_s: 10.0,
             no_wait: false,
             stop: Arc::new(AtomicBool::new(false)),
+            faults: tvgw::sim::faults::FaultInjector::new(&[], &net).unwrap(),
         },
     )
     .unwrap();

@@ -16,6 +16,7 @@ use tvgw::gateway::daemon::Transport;
 use tvgw::gateway::vehicle::{self, VehicleOptions};
 use tvgw::sim::closed_loop::SimVehicle;
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
+use tvgw::sim::faults::{FaultInjector, FaultSpec};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::trace::write_trace;
 use tvgw::sim::SensorNoise;
@@ -74,6 +75,11 @@ pub struct Args {
     /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Inject a fault at a scenario time, `KIND[:ARG]@START_S[+DURATION_S]` (repeatable):
+    /// stop, crc, counter-freeze, wrong-length, value, scale, flood, spoof,
+    /// motor-status-stop, motor-fault (see `tvgw::sim::faults`).
+    #[arg(long = "fault", value_name = "KIND[:ARG]@T_S[+DUR_S]")]
+    pub faults: Vec<FaultSpec>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -115,6 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     let name = scenario.name;
     let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?;
+    let injector = FaultInjector::new(&args.faults, &net)?;
 
     // One socket: the four torque requests and the status frame in; the input frames out.
     let mut filters: Vec<IdFilter> = [
@@ -159,6 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             wait_s: args.wait_s,
             no_wait: args.no_wait,
             stop,
+            faults: injector,
         },
     )?;
     let rows = &res.rows;
@@ -170,6 +178,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
 
+    if !args.faults.is_empty() {
+        let specs: Vec<String> = args.faults.iter().map(|f| f.to_string()).collect();
+        eprintln!(
+            "sim-ecu: faults {}: frames dropped {}, altered {}, added {}",
+            specs.join(" "),
+            res.faults.dropped,
+            res.faults.altered,
+            res.faults.added
+        );
+    }
     let c = res.bus;
     eprintln!(
         "sim-ecu: {} {:.3} s in real time ({}); {}",

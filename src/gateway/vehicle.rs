@@ -22,6 +22,7 @@ use crate::can::map::{Output, SignalMap};
 use crate::can::socket::Received;
 use crate::can::{CanFrame, Network};
 use crate::sim::closed_loop::{reference_yaw_rate, SimVehicle, Summary, CYCLE_S};
+use crate::sim::faults::{FaultInjector, MAX_EXTRA_PER_CALL};
 use crate::sim::trace::TraceRow;
 use crate::vehicle::VehicleParams;
 
@@ -115,6 +116,8 @@ pub struct VehicleOptions {
     pub no_wait: bool,
     /// Set to end the run early.
     pub stop: Arc<AtomicBool>,
+    /// Faults injected between the vehicle and the bus, on scenario time (`--fault`).
+    pub faults: FaultInjector,
 }
 
 /// A finished real-time run.
@@ -143,6 +146,8 @@ pub struct VehicleRun {
     pub lateness: Percentiles,
     /// [s] plant step.
     pub step_s: f64,
+    /// The fault injector, with its counters.
+    pub faults: FaultInjector,
 }
 
 /// Run `vehicle` in real time on `bus` until its scenario ends (or `opts.stop`).
@@ -155,6 +160,8 @@ pub fn run(
     opts: VehicleOptions,
 ) -> io::Result<VehicleRun> {
     let mut status_dec = StatusDecoder::new(net, map);
+    let mut injector = opts.faults;
+    let mut injected: Vec<CanFrame> = Vec::with_capacity(MAX_EXTRA_PER_CALL);
     let duration_s = vehicle.scenario().duration_s;
     let mu = vehicle.scenario().mu;
     let (qtx, qrx) = sync_channel::<CanFrame>(4096);
@@ -239,7 +246,16 @@ pub fn run(
             }
             out.clear();
             vehicle.emit(&mut out);
+            // Faults act between the vehicle and the bus, on scenario time.
+            let t_fault = vehicle.time_s();
+            injected.clear();
             for f in &out {
+                if let Some(g) = injector.filter(t_fault, f, net) {
+                    injected.push(g);
+                }
+            }
+            injector.extra(t_fault, net, &mut injected);
+            for f in &injected {
                 if let Err(e) = bus.send(f) {
                     send_errors += 1;
                     if send_errors <= 10 {
@@ -299,5 +315,6 @@ pub fn run(
         slipped,
         lateness: Percentiles::from(&lateness),
         step_s,
+        faults: injector,
     })
 }
