@@ -6,6 +6,7 @@ use nalgebra::{Vector3, Vector4};
 
 use super::allocation::{nonpredictive_df, Weights};
 use super::block_solver::BlockTridiagonal;
+use super::coupled::{CoupledMpc, CycleData};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
@@ -47,6 +48,10 @@ pub struct Controller {
     df_prev: Vector4<f64>,
     prediction: Prediction,
     system: BlockTridiagonal<4>,
+    /// The coupled MPC's workspace (boxed once at construction: it is large).
+    coupled: Box<CoupledMpc>,
+    /// [s] motor time constant (the coupled MPC's free prediction).
+    motor_tau_s: f64,
     status: ControllerStatus,
     initialised: bool,
 }
@@ -68,8 +73,15 @@ fn finite4(v: &[f64; 4]) -> bool {
 
 impl Controller {
     /// A controller for `vehicle` with `params` (both validated by `Config`) in `mode`.
+    ///
+    /// `mpc-coupled` runs with `params.coupled_yaw_gain` as its P (Eq 17).
     pub fn new(vehicle: &VehicleParams, params: &ControllerParams, mode: Mode) -> Controller {
         let geom = Geometry::new(vehicle);
+        let mut params = params.clone();
+        if mode == Mode::MpcCoupled {
+            params.yaw_gain = params.coupled_yaw_gain;
+        }
+        let params = &params;
         Controller {
             mode,
             geom,
@@ -80,6 +92,8 @@ impl Controller {
             df_prev: Vector4::zeros(),
             prediction: Prediction::default(),
             system: BlockTridiagonal::default(),
+            coupled: Box::default(),
+            motor_tau_s: vehicle.motor_time_constant_s,
             status: ControllerStatus::default(),
             initialised: false,
         }
@@ -100,6 +114,22 @@ impl Controller {
         self.status
     }
 
+    /// The last Eq 19 system and its solution (MPC mode), for verification against an
+    /// independent solve.
+    pub fn mpc_system(&self) -> &BlockTridiagonal<4> {
+        &self.system
+    }
+
+    /// The last MPC prediction (MPC mode): predicted E_k, F_k, WF_k, rho^2_k, r_k.
+    pub fn prediction(&self) -> &Prediction {
+        &self.prediction
+    }
+
+    /// The coupled MPC's last problem, free prediction and plan (mpc-coupled mode).
+    pub fn coupled_mpc(&self) -> &CoupledMpc {
+        &self.coupled
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
@@ -110,6 +140,7 @@ impl Controller {
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.df_prev = Vector4::zeros();
+        self.coupled.clear_plan();
         if self.initialised {
             let sum: f64 = self.output.command().iter().sum();
             self.output.set_accumulator([sum / 4.0; 4]);
@@ -149,6 +180,7 @@ impl Controller {
             self.status.nonfinite_inputs += 1;
             self.estimator.reset();
             self.df_prev = Vector4::zeros();
+            self.coupled.clear_plan();
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
@@ -157,6 +189,7 @@ impl Controller {
             self.status.nonfinite_resets += 1;
             self.estimator.reset();
             self.df_prev = Vector4::zeros();
+            self.coupled.clear_plan();
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
@@ -210,12 +243,29 @@ impl Controller {
                     &self.df_prev,
                 ))
             }
+            Mode::MpcCoupled => {
+                let r = g.wheel_radius_m;
+                let acc = self.output.accumulator();
+                let fx_command = [acc[0] / r, acc[1] / r, acc[2] / r, acc[3] / r];
+                let cy = CycleData {
+                    geom: &g,
+                    params: &self.params,
+                    weights: &self.weights,
+                    est: &est,
+                    targets: &targets,
+                    fx_command: &fx_command,
+                    motor_tau_s: self.motor_tau_s,
+                    df0: &self.df_prev,
+                };
+                Some(self.coupled.solve(&cy))
+            }
         };
 
         let target = match df {
             // No yaw control this cycle: the driver's even split.
             None => {
                 self.df_prev = Vector4::zeros();
+                self.coupled.clear_plan();
                 even
             }
             Some(Some(df)) if df.iter().all(|x| x.is_finite()) => {
@@ -240,6 +290,7 @@ impl Controller {
             Some(_) => {
                 self.status.nonfinite_resets += 1;
                 self.df_prev = Vector4::zeros();
+                self.coupled.clear_plan();
                 even
             }
         };

@@ -152,10 +152,11 @@ impl SimVehicle {
     /// The sensor frames due now, appended to `out`.
     pub fn emit(&mut self, out: &mut Vec<CanFrame>) {
         let t = self.time_s();
-        if self.bus.any_due(t) {
-            let r = self
-                .sensors
-                .read(self.plant.truth(), &self.controls, self.plant.mu());
+        let need = self.bus.due(t);
+        if need != 0 {
+            let r =
+                self.sensors
+                    .read_some(self.plant.truth(), &self.controls, self.plant.mu(), need);
             self.bus.poll(t, &r, out);
         }
     }
@@ -212,6 +213,11 @@ pub struct Summary {
     pub overshoot_pct: f64,
     /// [rad/s] largest |r_d|.
     pub peak_abs_yaw_ref_radps: f64,
+    /// [s] rise time: from r_d first exceeding 10 % of its peak to r first reaching 90 % of
+    /// r_d (NaN when it never does). For a step steer, the yaw response's t90.
+    pub rise_time_s: f64,
+    /// [s] time with rho2_max >= 0.95: some tire at (or sliding past) its friction limit.
+    pub time_saturated_s: f64,
     /// [m/s] speed at the end.
     pub final_speed_mps: f64,
     /// The cones (scenarios with a course only).
@@ -228,10 +234,18 @@ impl Summary {
         let t_end = rows.last().map_or(0.0, |r| r.t_s);
         let (mut sq, mut n, mut sq_late, mut n_late) = (0.0, 0usize, 0.0, 0usize);
         let mut excess: f64 = 0.0;
+        let dt = if rows.len() > 1 {
+            rows[1].t_s - rows[0].t_s
+        } else {
+            0.0
+        };
         for r in rows {
             let t = &r.truth;
             s.peak_abs_beta_rad = s.peak_abs_beta_rad.max(t.beta_rad.abs());
             s.peak_rho2_max = s.peak_rho2_max.max(t.rho2_max());
+            if t.rho2_max() >= 0.95 {
+                s.time_saturated_s += dt;
+            }
             let rd = r.yaw_rate_ref_radps;
             if !rd.is_finite() {
                 continue;
@@ -261,6 +275,24 @@ impl Summary {
             0.0
         };
         s.final_speed_mps = rows.last().map_or(0.0, |r| r.truth.u_mps);
+        s.rise_time_s = f64::NAN;
+        let peak = s.peak_abs_yaw_ref_radps;
+        if peak > 1e-3 {
+            let start = rows
+                .iter()
+                .find(|r| r.yaw_rate_ref_radps.abs() > 0.1 * peak)
+                .map(|r| r.t_s);
+            if let Some(t0) = start {
+                s.rise_time_s = rows
+                    .iter()
+                    .filter(|r| r.t_s >= t0 && r.yaw_rate_ref_radps.abs() > 0.1 * peak)
+                    .find(|r| {
+                        r.truth.r_radps * r.yaw_rate_ref_radps.signum()
+                            >= 0.9 * r.yaw_rate_ref_radps.abs()
+                    })
+                    .map_or(f64::NAN, |r| r.t_s - t0);
+            }
+        }
         s
     }
 
@@ -271,20 +303,26 @@ impl Summary {
             Some(l) if l.in_lanes() => ", in lanes".into(),
             Some(l) if !l.reached_end => ", did not reach the last gate".into(),
             Some(l) => format!(
-                ", left the lanes (gate {}, at {:.2} s, worst {:.2} m out)",
-                l.first_violation.map_or(0, |v| v.1 + 1),
+                ", left the lanes (first in section {} at {:.2} s, worst {:.2} m out)",
+                l.first_violation.map_or(0, |v| v.1),
                 l.first_violation.map_or(0.0, |v| v.0),
                 l.worst_excursion_m
             ),
         };
         format!(
             "peak |beta| {:.2} deg, peak rho2_max {:.3}, RMS yaw-rate error {:.2} deg/s \
-             (peak {:.2}, overshoot {:.1} %){lanes}",
+             (peak {:.2}, overshoot {:.1} %, t90 {}), {:.2} s saturated{lanes}",
             self.peak_abs_beta_rad.to_degrees(),
             self.peak_rho2_max,
             self.rms_yaw_err_radps.to_degrees(),
             self.peak_yaw_err_radps.to_degrees(),
             self.overshoot_pct,
+            if self.rise_time_s.is_finite() {
+                format!("{:.2} s", self.rise_time_s)
+            } else {
+                "-".into()
+            },
+            self.time_saturated_s,
         )
     }
 }
