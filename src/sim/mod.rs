@@ -2,6 +2,7 @@
 //!
 //! * [`tire`]: Pacejka Magic Formula (2002 form, pure slip) with normalised-slip combination
 //!   and a road friction scale.
+//! * [`tire_shape`]: the Magic Formula's shape against normalised slip, tabulated once.
 //! * [`motor`]: in-wheel motor, first-order torque lag with torque and power limits.
 //! * [`plant`]: the nonlinear double-track vehicle, fixed-step RK4.
 //! * [`noise`]: a small seeded random source, so that runs are repeatable bit for bit.
@@ -26,6 +27,7 @@ pub mod plot;
 pub mod scenario;
 pub mod sensors;
 pub mod tire;
+pub mod tire_shape;
 pub mod trace;
 
 pub use plant::Plant;
