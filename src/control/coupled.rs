@@ -14,13 +14,17 @@
 //! ```
 //!
 //! with the stage cost of Eq 10 written on these predictions:
-//! e_k' WE e_k + dF_k' Wdf dF_k + (F_k + c_k)' WF_k (F_k + c_k) + (dF_k - dF_(k-1))' Ws (..).
+//! e_k' WE e_k + dF_k' Wdf dF_k + (F_k + c_k)' WF_k (F_k + c_k), and a Ws on the first move
+//! only, (dF_1 - dF_0)' Ws (dF_1 - dF_0) with dF_0 the previous cycle's move
+//! (`coupled_smoothness_weight`). The paper adds
+//! Ws inside the horizon "to increase the effect of future control actions on dF_1"; here the
+//! predictions carry that effect, and dropping the in-horizon term halves the state (the
+//! previous move would be 4 more states) and the solve time.
 //! WF_k stays an analytic, state-dependent quadratic weight (no inequality constraints),
 //! evaluated at the predicted forces: the free prediction plus the previous cycle's plan
 //! (shifted by one step). The problem is an unconstrained LQ problem with state
-//! x_k = (c_(k-1), dr_k, dF_(k-1)) (9) and input dF_k (4), solved in O(N) by the Riccati
-//! recursion of [`super::riccati`]. kappa = 0 removes every coupling and gives Eq 19 exactly
-//! (same boundary terms: dF_0 the previous move, Ws once in the last stage).
+//! x_k = (c_(k-1), dr_k) (5) and input dF_k (4), solved in O(N) by the Riccati recursion of
+//! [`super::riccati`]. kappa = 0 removes every coupling: with Ws = 0 that is Eq 19 exactly.
 
 use nalgebra::{SMatrix, SVector, Vector3, Vector4};
 
@@ -29,12 +33,66 @@ use super::estimator::Estimate;
 use super::model::Geometry;
 use super::params::{ControllerParams, MAX_HORIZON};
 use super::prediction::{lateral_force_sensitivity, predict_lagged, Prediction, Targets};
-use super::riccati::Lq;
+use super::riccati::{Lq, Products};
 
-/// State dimension: c (4), dr (1), previous move (4).
-pub const NX: usize = 9;
+/// State dimension: c (4), dr (1).
+pub const NX: usize = 5;
 /// Input dimension: dF (4).
 pub const NU: usize = 4;
+
+/// The structure of the coupled dynamics, x = (c, dr):
+/// A = [kappa I, 0; d', phi], B = [I; b'], the same at every stage.
+#[derive(Clone, Copy, Debug)]
+struct Structure {
+    kappa: f64,
+    d: Vector4<f64>,
+    phi: f64,
+    b: Vector4<f64>,
+}
+
+fn drow_c(drow: &SMatrix<f64, 1, NX>) -> Vector4<f64> {
+    Vector4::new(drow[0], drow[1], drow[2], drow[3])
+}
+
+impl Structure {
+    /// A'PA, B'PB, B'PA, A'p, B'p from the blocks of P = [P11, p12; p12', p22] and
+    /// p = (p1, p2): outer products instead of 5x5 matrix products.
+    fn products(&self, pm: &SMatrix<f64, NX, NX>, pv: &SVector<f64, NX>) -> Products<NX, NU> {
+        let (k, d, phi, b) = (self.kappa, self.d, self.phi, self.b);
+        let p11: SMatrix<f64, 4, 4> = pm.fixed_view::<4, 4>(0, 0).into();
+        let p12: Vector4<f64> = pm.fixed_view::<4, 1>(0, 4).into();
+        let p22 = pm[(4, 4)];
+        let p1: Vector4<f64> = pv.fixed_rows::<4>(0).into();
+        let p2 = pv[4];
+        // Rows of PA: top (4x5) = [k P11 + p12 d', phi p12], bottom = [k p12' + p22 d', phi p22].
+        let pa_top = p11 * k + p12 * d.transpose();
+        let pa_bot = p12 * k + d * p22; // as a column: (k p12' + p22 d')'
+        let mut apa = SMatrix::<f64, NX, NX>::zeros();
+        let apa11 = pa_top * k + d * pa_bot.transpose();
+        let apa12 = (p12 * k + d * p22) * phi;
+        apa.fixed_view_mut::<4, 4>(0, 0).copy_from(&apa11);
+        apa.fixed_view_mut::<4, 1>(0, 4).copy_from(&apa12);
+        apa.fixed_view_mut::<1, 4>(4, 0)
+            .copy_from(&apa12.transpose());
+        apa[(4, 4)] = phi * phi * p22;
+        let bpb = p11 + p12 * b.transpose() + b * p12.transpose() + b * b.transpose() * p22;
+        let mut bpa = SMatrix::<f64, NU, NX>::zeros();
+        bpa.fixed_view_mut::<4, 4>(0, 0)
+            .copy_from(&(pa_top + b * pa_bot.transpose()));
+        bpa.fixed_view_mut::<4, 1>(0, 4)
+            .copy_from(&((p12 + b * p22) * phi));
+        let mut ap = SVector::<f64, NX>::zeros();
+        ap.fixed_rows_mut::<4>(0).copy_from(&(p1 * k + d * p2));
+        ap[4] = phi * p2;
+        Products {
+            apa,
+            bpb,
+            bpa,
+            ap,
+            bp: p1 + b * p2,
+        }
+    }
+}
 
 /// The coupled MPC's workspace and its plan from the previous cycle.
 #[derive(Clone, Debug)]
@@ -49,6 +107,8 @@ pub struct CoupledMpc {
     plan_dr: [f64; MAX_HORIZON],
     /// [-] predicted rho^2 per step and wheel at the planned forces (last cycle).
     pub rho2: [Vector4<f64>; MAX_HORIZON],
+    /// The last problem's dynamics structure.
+    structure: Structure,
 }
 
 impl Default for CoupledMpc {
@@ -59,6 +119,12 @@ impl Default for CoupledMpc {
             plan_c: [Vector4::zeros(); MAX_HORIZON],
             plan_dr: [0.0; MAX_HORIZON],
             rho2: [Vector4::zeros(); MAX_HORIZON],
+            structure: Structure {
+                kappa: 0.0,
+                d: Vector4::zeros(),
+                phi: 1.0,
+                b: Vector4::zeros(),
+            },
         }
     }
 }
@@ -88,6 +154,14 @@ impl CoupledMpc {
     pub fn clear_plan(&mut self) {
         self.plan_c = [Vector4::zeros(); MAX_HORIZON];
         self.plan_dr = [0.0; MAX_HORIZON];
+    }
+
+    /// Solve the stored LQ problem (built by [`CoupledMpc::solve`]) with the structured
+    /// Riccati recursion; `false` if it failed. The controller's solve, exposed for
+    /// benchmarks.
+    pub fn solve_lq(&mut self) -> bool {
+        let st = self.structure;
+        self.lq.solve_with(|_, pm, pv| st.products(pm, pv))
     }
 
     /// Build and solve this cycle's problem; dF_1, or `None` if it could not be solved.
@@ -134,14 +208,12 @@ impl CoupledMpc {
         let agz = Vector4::new(af[(2, 0)], af[(2, 1)], af[(2, 2)], af[(2, 3)]);
         let we = cy.weights.we;
         let wdf = cy.weights.wdf;
-        let ws = SMatrix::<f64, 4, 4>::identity() * p.smoothness_weight;
+        let ws = SMatrix::<f64, 4, 4>::identity() * p.coupled_smoothness_weight;
 
-        // Selectors: c = Cx x + u, dr = e_dr' x, u_prev = Ux x.
+        // Selectors: c = Cx x + u, dr = e_dr' x.
         let mut cx = SMatrix::<f64, 4, NX>::zeros();
-        let mut ux = SMatrix::<f64, 4, NX>::zeros();
         for i in 0..4 {
             cx[(i, i)] = kappa;
-            ux[(i, 5 + i)] = 1.0;
         }
         let mut e_dr = SVector::<f64, NX>::zeros();
         e_dr[4] = 1.0;
@@ -149,9 +221,9 @@ impl CoupledMpc {
         let gm = af * cx + h * e_dr.transpose();
         let at_we = af.transpose() * we;
         let gt_we = gm.transpose() * we;
-        let r_base = at_we * af + wdf + ws;
-        let q_base = gt_we * gm + ux.transpose() * ws * ux;
-        let s_base = at_we * gm - ws * ux;
+        let r_base = at_we * af + wdf;
+        let q_base = gt_we * gm;
+        let s_base = at_we * gm;
 
         // Dynamics (the same every stage).
         let mut am = SMatrix::<f64, NX, NX>::zeros();
@@ -159,7 +231,6 @@ impl CoupledMpc {
         for i in 0..4 {
             am[(i, i)] = kappa;
             bm[(i, i)] = 1.0;
-            bm[(5 + i, i)] = 1.0;
         }
         let drow = agz.transpose() * cx * (kappa * beta);
         for j in 0..NX {
@@ -193,15 +264,22 @@ impl CoupledMpc {
             st.r = r_base + w;
             st.qv = -(gt_we * e) + cx.transpose() * (w * f);
             st.rv = -(at_we * e) + w * f;
+            if k == 0 {
+                // (dF_1 - dF_0)' Ws (dF_1 - dF_0), dF_0 known.
+                st.r += ws;
+                st.rv -= ws * cy.df0;
+            }
             st.a = am;
             st.b = bm;
         }
-        let mut x1 = SVector::<f64, NX>::zeros();
-        for i in 0..4 {
-            x1[5 + i] = cy.df0[i];
-        }
-        self.lq.x1 = x1;
-        if !self.lq.solve() {
+        self.lq.x1 = SVector::<f64, NX>::zeros();
+        self.structure = Structure {
+            kappa,
+            d: drow_c(&drow),
+            phi,
+            b: brow,
+        };
+        if !self.solve_lq() {
             self.clear_plan();
             return None;
         }
@@ -272,6 +350,7 @@ mod tests {
     fn without_coupling_it_is_the_papers_eq19() {
         let p = ControllerParams {
             coupling: 0.0,
+            smoothness_weight: 0.0,
             coupled_motor_lag: false,
             coupled_penalty_gain: 100.0,
             coupled_penalty_exponent: 6,
@@ -279,7 +358,7 @@ mod tests {
             penalty_exponent: 6,
             ..Default::default()
         };
-        let df0 = Vector4::new(4.0, -6.0, 3.0, -5.0);
+        let df0 = Vector4::zeros();
         let (mpc, df) = solve_coupled(&p, &df0);
         let (g, est, t) = cornering();
         let w = Weights::new(p.error_weight, p.effort_weight);
@@ -325,6 +404,19 @@ mod tests {
             }
             let rel = err / u.amax();
             assert!(rel < 1e-9, "gamma {gamma} kappa {kappa}: {rel}");
+        }
+    }
+
+    #[test]
+    fn structured_products_equal_the_dense_ones() {
+        let p = ControllerParams::default();
+        let (mpc, _) = solve_coupled(&p, &Vector4::new(1.0, -1.0, 1.0, -1.0));
+        let mut lq = mpc.lq.clone();
+        let structured = mpc.lq.u;
+        assert!(lq.solve());
+        for k in 0..lq.n {
+            let d = (lq.u[k] - structured[k]).abs().max();
+            assert!(d <= 1e-9 * structured[0].abs().max(), "step {k}: {d}");
         }
     }
 
