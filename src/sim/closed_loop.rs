@@ -394,3 +394,71 @@ pub fn run<E: Ecu>(mut vehicle: SimVehicle, ecu: &mut E) -> RunResult {
         course: vehicle.scenario.course.clone(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(t: f64, r: f64, r_ref: f64, rho2: f64) -> TraceRow {
+        let mut truth = Truth {
+            r_radps: r,
+            u_mps: 20.0,
+            v_mps: -0.5,
+            ..Truth::default()
+        };
+        truth.rho2 = [rho2, 0.0, 0.0, 0.0];
+        truth.beta_rad = truth.v_mps.atan2(truth.u_mps);
+        TraceRow {
+            t_s: t,
+            truth,
+            yaw_rate_ref_radps: r_ref,
+            ..TraceRow::default()
+        }
+    }
+
+    #[test]
+    fn summary_figures_of_a_known_response() {
+        // Reference steps to 0.2 rad/s at 1 s; the yaw rate ramps to 0.22 by 1.5 s, then
+        // settles on the reference; the tire is saturated for 0.1 s.
+        let rows: Vec<TraceRow> = (0..=1200)
+            .map(|k| {
+                let t = k as f64 * 0.005;
+                let rd = if t >= 1.0 { 0.2 } else { 0.0 };
+                let r = if t < 1.0 {
+                    0.0
+                } else if t < 1.5 {
+                    0.22 * (t - 1.0) / 0.5
+                } else if t < 2.0 {
+                    0.22
+                } else {
+                    0.2
+                };
+                let rho2 = if (1.5..1.6).contains(&t) { 0.97 } else { 0.5 };
+                row(t, r, rd, rho2)
+            })
+            .collect();
+        let s = Summary::of(&rows, None);
+        assert!((s.overshoot_pct - 10.0).abs() < 1e-9, "{}", s.overshoot_pct);
+        assert!((s.peak_yaw_err_radps - 0.2).abs() < 0.01);
+        // 90 % of 0.2 = 0.18 is reached at 1 + 0.5 * 0.18 / 0.22 = 1.409 s.
+        assert!((s.rise_time_s - 0.41).abs() < 0.006, "{}", s.rise_time_s);
+        assert!(
+            (s.time_saturated_s - 0.1).abs() < 0.006,
+            "{}",
+            s.time_saturated_s
+        );
+        assert!(s.rms_yaw_err_settled_radps < 1e-12);
+        assert!((s.peak_abs_beta_rad - 0.025).abs() < 1e-3);
+        assert_eq!(s.peak_rho2_max, 0.97);
+        assert!(s.line().contains("overshoot 10.0 %"), "{}", s.line());
+    }
+
+    #[test]
+    fn reference_is_eq_18_limited_by_friction() {
+        let v = VehicleParams::default();
+        let k = v.understeer_gradient_rad_per_mps2();
+        let r = reference_yaw_rate(&v, 20.0, 0.01, 0.9);
+        assert!((r - 0.01 * 20.0 / (v.wheelbase_m + k * 400.0)).abs() < 1e-12);
+        assert!((reference_yaw_rate(&v, 20.0, -0.2, 0.9) + 0.9 * G / 20.0).abs() < 1e-12);
+    }
+}
