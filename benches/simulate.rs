@@ -83,7 +83,13 @@ fn main() {
             Box::new(|| dlc_loop(&cfg, &net, &map, Mode::Mpc)),
         ),
     ];
-    let rounds = 9;
+    // `cargo bench` passes --bench; `cargo test --all-targets` does not: then one round, as a
+    // smoke test that the bench still runs.
+    let rounds = if std::env::args().any(|a| a == "--bench") {
+        9
+    } else {
+        1
+    };
     let mut wall = vec![Vec::new(); cases.len()];
     let mut cpu = vec![Vec::new(); cases.len()];
     let mut sim_s = vec![0.0; cases.len()];
