@@ -19,10 +19,17 @@
 //! on either axis, superposes linearly at small slip, and at saturation lies on the friction
 //! ellipse `(Fx / Dx)^2 + (Fy / Dy)^2 <= 1` with radii `Dx`, `Dy` (the paper's Eq 5-6 capacity).
 //!
+//! Evaluation: with normalised slip the force is `D g(s)`, `g` a function of `s` alone (the
+//! load and the road cancel out of `B s x_m`), so the plant reads `g` from a table built once
+//! ([`Shape`], within 1e-8 of the peak force) instead of three arctangents and two sines per
+//! wheel and evaluation; [`TireAtLoad::forces`] computes it directly.
+//!
 //! Signs: a positive `kappa` (wheel faster than the ground) drives (+Fx); a positive `alpha`
 //! (the road moving to the wheel's right in its frame) pushes left (+Fy), ISO 8855 axes.
 
 use serde::{Deserialize, Serialize};
+
+pub use super::tire_shape::{Shape, ShapeCurve};
 
 use crate::vehicle::{require_positive, ParamError};
 
@@ -361,6 +368,22 @@ impl TireAtLoad {
         let inv_s = 1.0 / s;
         let fx = magic(self.bx, self.cx, self.dx, self.ex, s * self.kappa_m) * sx * inv_s;
         let fy = magic(self.by, self.cy, self.dy, self.ey, s * self.alpha_m) * sy * inv_s;
+        (fx, fy)
+    }
+
+    /// [`TireAtLoad::forces`] with the curve shapes read from `shape` (same result within
+    /// 1e-8 of the peak force, see [`Shape`]); what the plant runs per evaluation.
+    #[inline]
+    pub fn forces_with(&self, shape: &Shape, kappa: f64, tan_alpha: f64) -> (f64, f64) {
+        let sx = kappa * self.inv_kappa_m;
+        let sy = tan_alpha * self.inv_alpha_m;
+        let s = (sx * sx + sy * sy).sqrt();
+        if s < 1e-12 {
+            return (self.kx * kappa, self.ky * tan_alpha);
+        }
+        let inv_s = 1.0 / s;
+        let fx = self.dx * shape.x.eval(s) * sx * inv_s;
+        let fy = self.dy * shape.y.eval(s) * sy * inv_s;
         (fx, fy)
     }
 
