@@ -228,11 +228,14 @@ fn check_decode(log: &Path, n_frames: usize) {
     assert_eq!(n, n_frames, "one JSON object per frame");
 }
 
-/// Every torque request frame has a valid CRC and a counter that advances by one.
-fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> usize {
+/// Every torque request frame on the bus has a valid CRC and a counter that advances by one;
+/// a larger step is a frame lost on the way to the listener (counted; none allowed on a
+/// native host, at most 0.5 % under emulation, where the VM's softirq can fall behind), a
+/// repeated or backward counter fails. Returns (frames checked, frames lost).
+fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> (usize, usize) {
     let net = Network::embedded();
     let map = SignalMap::embedded(&net).unwrap();
-    let mut checked = 0;
+    let (mut checked, mut lost) = (0, 0);
     for o in [
         Output::TorqueRequestFl,
         Output::TorqueRequestFr,
@@ -245,19 +248,53 @@ fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> usize {
             let c = e2e::verify(msg, r.frame.data())
                 .unwrap_or_else(|e| panic!("{} at {}: {e}", msg.name, r.t_us));
             if let Some(l) = last {
-                assert_eq!(
-                    c,
-                    e2e::counter_next(l),
-                    "{} counter at {}",
+                let step = (c + 16 - l) % 16;
+                assert!(
+                    (1..=8).contains(&step),
+                    "{} counter {l} -> {c} at {}: repeated or backwards",
                     msg.name,
                     r.t_us
                 );
+                lost += usize::from(step - 1);
             }
             last = Some(c);
             checked += 1;
         }
     }
-    checked
+    let allowed = if emulated() { checked / 200 } else { 0 };
+    assert!(
+        lost <= allowed,
+        "{lost} torque frames lost on the bus (allowed {allowed})"
+    );
+    (checked, lost)
+}
+
+/// The daemon's own record: every torque frame it sent advances its counter by exactly one.
+fn check_record_counters(record: &Path) {
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let log = read_log(record);
+    for o in [
+        Output::TorqueRequestFl,
+        Output::TorqueRequestFr,
+        Output::TorqueRequestRl,
+        Output::TorqueRequestRr,
+    ] {
+        let msg = &net.messages[map.output(o).message];
+        let mut last: Option<u8> = None;
+        for r in log.iter().filter(|r| r.frame.raw_id() == msg.id) {
+            let c = e2e::verify(msg, r.frame.data()).unwrap();
+            if let Some(l) = last {
+                assert_eq!(
+                    c,
+                    e2e::counter_next(l),
+                    "{} counter in the record",
+                    msg.name
+                );
+            }
+            last = Some(c);
+        }
+    }
 }
 
 /// Gaps between consecutive status frames; returns (max gap [ms], share over 1.5 periods).
@@ -337,7 +374,9 @@ fn full_check(iface: &str, scenario: &str, duration_s: f64) {
     compare_with_offline(&run, scenario, duration_s);
     let log = read_log(&run.candump);
     check_decode(&run.candump, log.len());
-    let torque = check_torque_e2e(&log);
+    let (torque, lost) = check_torque_e2e(&log);
+    eprintln!("torque frames on the bus: {torque}, lost {lost}");
+    check_record_counters(&run.record);
     let share = match (emulated(), run.real_time) {
         (false, _) => 0.97,
         (true, true) => 0.8,
