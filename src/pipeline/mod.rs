@@ -541,13 +541,13 @@ impl Gateway {
             } else {
                 invalid_groups |= slot.groups;
                 if slot.groups & input_group::NEEDED != 0 {
-                    // Stale, or the cause that made it lose trust; a message still on its
-                    // first run of good frames counts as not yet fresh.
-                    wire |= if slot.check.is_stale() || slot.cause == 0 {
-                        status::FAULT_INPUT_STALE
-                    } else {
-                        slot.cause
-                    };
+                    // Stale, and the cause that made it lose trust (a message whose frames
+                    // are all refused goes stale too); a message still on its first run of
+                    // good frames counts as not yet fresh.
+                    if slot.check.is_stale() || slot.cause == 0 {
+                        wire |= status::FAULT_INPUT_STALE;
+                    }
+                    wire |= slot.cause;
                 }
             }
             slot.was_valid = valid;
