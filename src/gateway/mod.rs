@@ -12,6 +12,7 @@
 //! - [`core`]: the pipeline as the daemon's per-cycle core.
 //! - [`daemon`]: the receive, cycle and record threads, generic over the per-cycle core and
 //!   the transport; [`loopback`]: an in-process bus for tests and benchmarks.
+//! - [`vehicle`]: the simulated vehicle in real time on a transport (`tvgw sim-ecu`).
 
 pub mod clock;
 pub mod core;
@@ -21,6 +22,7 @@ pub mod record;
 pub mod rt;
 pub mod stats;
 pub mod systemd;
+pub mod vehicle;
 
 use serde::{Deserialize, Serialize};
 
@@ -44,8 +46,9 @@ pub struct GatewayParams {
     /// Needs CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK; warns without.
     pub mlockall: bool,
     /// [frames] queue between the receive thread and the cycle thread. At 500 kbit/s at most
-    /// about 3700 frames per second exist, i.e. about 19 per 5 ms cycle: 256 covers more than
-    /// ten cycles of a full bus. A frame that finds the queue full is counted and dropped.
+    /// about 3700 frames per second exist, i.e. about 19 per 5 ms cycle: 1024 covers more than
+    /// 250 ms of a full bus, so even a cycle thread stalled for many periods loses nothing.
+    /// A frame that finds the queue full is counted and dropped.
     pub rx_queue_frames: usize,
     /// [us] how long the receive thread blocks before it looks for a stop request.
     pub rx_poll_us: u32,
@@ -67,7 +70,7 @@ impl Default for GatewayParams {
             rt_priority: 0,
             cpu_affinity: Vec::new(),
             mlockall: false,
-            rx_queue_frames: 256,
+            rx_queue_frames: 1024,
             rx_poll_us: 50_000,
             shutdown_timeout_ms: 1000,
             stats_interval_s: 1.0,

@@ -2,6 +2,7 @@
 //!
 //! * [`tire`]: Pacejka Magic Formula (2002 form, pure slip) with normalised-slip combination
 //!   and a road friction scale.
+//! * [`tire_shape`]: the Magic Formula's shape against normalised slip, tabulated once.
 //! * [`motor`]: in-wheel motor, first-order torque lag with torque and power limits.
 //! * [`plant`]: the nonlinear double-track vehicle, fixed-step RK4.
 //! * [`noise`]: a small seeded random source, so that runs are repeatable bit for bit.
@@ -11,7 +12,6 @@
 //! * [`scenario`]: the paper's maneuvers (step steer, double lane change) and user files.
 //! * [`trace`]: one row per logged step, the trace CSV of the design contract.
 //! * [`closed_loop`]: plant, driver and an ECU in one process, stepped as fast as the CPU allows.
-//! * [`map_ecu`]: a bare ECU (codec and a control law, no gateway rules) for plant studies.
 //! * [`plot`]: the paper's figures (yaw rate, sideslip, rho2_max, path with cones).
 //!
 //! Nothing here reads a clock or does I/O except [`trace`] and [`plot`] writing to a
@@ -20,7 +20,6 @@
 pub mod bus;
 pub mod closed_loop;
 pub mod driver;
-pub mod map_ecu;
 pub mod motor;
 pub mod noise;
 pub mod plant;
@@ -28,6 +27,7 @@ pub mod plot;
 pub mod scenario;
 pub mod sensors;
 pub mod tire;
+pub mod tire_shape;
 pub mod trace;
 
 pub use plant::Plant;
@@ -254,6 +254,16 @@ mod tests {
     #[test]
     fn defaults_validate() {
         PlantParams::default().validate().unwrap();
+    }
+
+    #[test]
+    fn embedded_config_plant_section_is_the_documented_default() {
+        let cfg = crate::config::Config::embedded();
+        let mut d = PlantParams::default();
+        // The file writes the noise in rounded radians.
+        d.sensors.steer_noise_rad = 0.001745;
+        d.sensors.yaw_rate_noise_radps = 0.003491;
+        assert_eq!(cfg.plant, d);
     }
 
     #[test]

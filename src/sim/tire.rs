@@ -19,10 +19,17 @@
 //! on either axis, superposes linearly at small slip, and at saturation lies on the friction
 //! ellipse `(Fx / Dx)^2 + (Fy / Dy)^2 <= 1` with radii `Dx`, `Dy` (the paper's Eq 5-6 capacity).
 //!
+//! Evaluation: with normalised slip the force is `D g(s)`, `g` a function of `s` alone (the
+//! load and the road cancel out of `B s x_m`), so the plant reads `g` from a table built once
+//! ([`Shape`], within 1e-8 of the peak force) instead of three arctangents and two sines per
+//! wheel and evaluation; [`TireAtLoad::forces`] computes it directly.
+//!
 //! Signs: a positive `kappa` (wheel faster than the ground) drives (+Fx); a positive `alpha`
 //! (the road moving to the wheel's right in its frame) pushes left (+Fy), ISO 8855 axes.
 
 use serde::{Deserialize, Serialize};
+
+pub use super::tire_shape::{Shape, ShapeCurve};
 
 use crate::vehicle::{require_positive, ParamError};
 
@@ -94,11 +101,96 @@ fn peak_bx(c: f64, e: f64) -> f64 {
     x
 }
 
+/// sin(x) for |x| <= pi, the range of `C atan(.)` with C < 2: folded onto [-pi/2, pi/2],
+/// then the Taylor series to x^17 (truncation below 5e-14). The tire runs it eight times per
+/// derivative evaluation, where libm's general-range sine is a tenth of the simulator's time.
+#[inline]
+fn sin_bounded(x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    if x.abs() > PI {
+        return x.sin();
+    }
+    let y = if x > FRAC_PI_2 {
+        PI - x
+    } else if x < -FRAC_PI_2 {
+        -PI - x
+    } else {
+        x
+    };
+    let z = y * y;
+    // 1/(2k+1)! for k = 1..8, Horner from the highest term.
+    const C: [f64; 8] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 355_687_428_096_000.0,
+    ];
+    let mut p = C[7];
+    for &c in C[..7].iter().rev() {
+        p = p * z + c;
+    }
+    y + y * z * p
+}
+
+/// atan(x): the Cephes rational approximation (S. L. Moshier, Cephes Math Library,
+/// `atan.c`), range-reduced to |x| <= 0.66; within one ulp of libm. Inlined here because the
+/// tire needs three per wheel and derivative evaluation.
+#[inline]
+fn atan_fast(x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    const P: [f64; 5] = [
+        -8.750_608_600_031_904e-1,
+        -1.615_753_718_733_365e1,
+        -7.500_855_792_314_705e1,
+        -1.228_866_684_490_136e2,
+        -6.485_021_904_942_025e1,
+    ];
+    const Q: [f64; 5] = [
+        2.485_846_490_142_306e1,
+        1.650_270_098_316_988e2,
+        4.328_810_604_912_903e2,
+        4.853_903_996_359_137e2,
+        1.945_506_571_482_614e2,
+    ];
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    const T3P8: f64 = 2.414_213_562_373_095;
+    if !x.is_finite() {
+        return x.atan();
+    }
+    let a = x.abs();
+    let (base, t, extra) = if a > T3P8 {
+        (FRAC_PI_2, -1.0 / a, MOREBITS)
+    } else if a > 0.66 {
+        (FRAC_PI_4, (a - 1.0) / (a + 1.0), 0.5 * MOREBITS)
+    } else {
+        (0.0, a, 0.0)
+    };
+    let z = t * t;
+    let p = (((P[0] * z + P[1]) * z + P[2]) * z + P[3]) * z + P[4];
+    let q = ((((z + Q[0]) * z + Q[1]) * z + Q[2]) * z + Q[3]) * z + Q[4];
+    let r = base + (t * (z * p / q) + t + extra);
+    if x < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
 /// `D sin(C atan(B x - E (B x - atan(B x))))`, the pure-slip Magic Formula.
 #[inline]
 fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
     let bx = b * x;
-    d * (c * (bx - e * (bx - bx.atan())).atan()).sin()
+    // With E = 0 (the longitudinal default) the inner arctangent drops out.
+    let phi = if e == 0.0 {
+        bx
+    } else {
+        bx - e * (bx - atan_fast(bx))
+    };
+    d * sin_bounded(c * atan_fast(phi))
 }
 
 impl TireParams {
@@ -179,9 +271,21 @@ impl TireParams {
         self.pkx1 * fz_n.max(0.0)
     }
 
+    /// The Magic Formula's `B x` at the longitudinal and the lateral peak. They depend only on
+    /// C and E, so a plant computes them once.
+    pub fn peak_bx(&self) -> (f64, f64) {
+        (peak_bx(self.pcx1, self.pex1), peak_bx(self.pcy1, self.pey1))
+    }
+
     /// The tire at a given load on a road of friction `mu`: everything the force law needs
-    /// that does not depend on the slips. Computed once per integration step.
+    /// that does not depend on the slips.
     pub fn at_load(&self, fz_n: f64, mu: f64) -> TireAtLoad {
+        self.at_load_with(fz_n, mu, self.peak_bx())
+    }
+
+    /// [`TireParams::at_load`] with the peak constants of [`TireParams::peak_bx`] given;
+    /// the plant calls this once per integration step and wheel.
+    pub fn at_load_with(&self, fz_n: f64, mu: f64, peak: (f64, f64)) -> TireAtLoad {
         let fz = fz_n.max(0.0);
         let dfz = (fz - self.fz0_n) / self.fz0_n;
         let mu_x = (self.pdx1 + self.pdx2 * dfz) * mu / self.pdx1;
@@ -193,16 +297,8 @@ impl TireParams {
         // With no load (or no friction) there is no force; keep B finite.
         let bx = if dx > 0.0 { kx / (self.pcx1 * dx) } else { 0.0 };
         let by = if dy > 0.0 { ky / (self.pcy1 * dy) } else { 0.0 };
-        let kappa_m = if bx > 0.0 {
-            peak_bx(self.pcx1, self.pex1) / bx
-        } else {
-            1.0
-        };
-        let alpha_m = if by > 0.0 {
-            peak_bx(self.pcy1, self.pey1) / by
-        } else {
-            1.0
-        };
+        let kappa_m = if bx > 0.0 { peak.0 / bx } else { 1.0 };
+        let alpha_m = if by > 0.0 { peak.1 / by } else { 1.0 };
         TireAtLoad {
             fz,
             bx,
@@ -217,6 +313,8 @@ impl TireParams {
             ey: self.pey1,
             ky,
             alpha_m,
+            inv_kappa_m: 1.0 / kappa_m,
+            inv_alpha_m: 1.0 / alpha_m,
         }
     }
 }
@@ -251,20 +349,41 @@ pub struct TireAtLoad {
     pub ky: f64,
     /// [-] tan(slip angle) at the lateral peak.
     pub alpha_m: f64,
+    /// 1 / kappa_m.
+    pub inv_kappa_m: f64,
+    /// 1 / alpha_m.
+    pub inv_alpha_m: f64,
 }
 
 impl TireAtLoad {
     /// [N] (Fx, Fy) in the wheel frame for slip ratio `kappa` and lateral slip `tan_alpha`.
     #[inline]
     pub fn forces(&self, kappa: f64, tan_alpha: f64) -> (f64, f64) {
-        let sx = kappa / self.kappa_m;
-        let sy = tan_alpha / self.alpha_m;
+        let sx = kappa * self.inv_kappa_m;
+        let sy = tan_alpha * self.inv_alpha_m;
         let s = (sx * sx + sy * sy).sqrt();
         if s < 1e-12 {
             return (self.kx * kappa, self.ky * tan_alpha);
         }
-        let fx = magic(self.bx, self.cx, self.dx, self.ex, s * self.kappa_m) * sx / s;
-        let fy = magic(self.by, self.cy, self.dy, self.ey, s * self.alpha_m) * sy / s;
+        let inv_s = 1.0 / s;
+        let fx = magic(self.bx, self.cx, self.dx, self.ex, s * self.kappa_m) * sx * inv_s;
+        let fy = magic(self.by, self.cy, self.dy, self.ey, s * self.alpha_m) * sy * inv_s;
+        (fx, fy)
+    }
+
+    /// [`TireAtLoad::forces`] with the curve shapes read from `shape` (same result within
+    /// 1e-8 of the peak force, see [`Shape`]); what the plant runs per evaluation.
+    #[inline]
+    pub fn forces_with(&self, shape: &Shape, kappa: f64, tan_alpha: f64) -> (f64, f64) {
+        let sx = kappa * self.inv_kappa_m;
+        let sy = tan_alpha * self.inv_alpha_m;
+        let s = (sx * sx + sy * sy).sqrt();
+        if s < 1e-12 {
+            return (self.kx * kappa, self.ky * tan_alpha);
+        }
+        let inv_s = 1.0 / s;
+        let fx = self.dx * shape.x.eval(s) * sx * inv_s;
+        let fy = self.dy * shape.y.eval(s) * sy * inv_s;
         (fx, fy)
     }
 
@@ -286,6 +405,31 @@ mod tests {
     use super::*;
 
     const FZ_STATIC: f64 = 5567.0;
+
+    #[test]
+    fn fast_arctangent_matches_libm() {
+        let mut worst: f64 = 0.0;
+        for i in -200_000..=200_000 {
+            let x = i as f64 * 1e-4;
+            let y = (i as f64 * 1e-2).powi(3);
+            worst = worst.max((atan_fast(x) - x.atan()).abs());
+            worst = worst.max((atan_fast(y) - y.atan()).abs());
+        }
+        assert!(worst < 1e-15, "{worst}");
+        assert_eq!(atan_fast(0.0), 0.0);
+        assert_eq!(atan_fast(f64::INFINITY), std::f64::consts::FRAC_PI_2);
+    }
+
+    #[test]
+    fn bounded_sine_matches_libm() {
+        let mut worst: f64 = 0.0;
+        for i in -100_000..=100_000 {
+            let x = i as f64 * std::f64::consts::PI / 100_000.0;
+            worst = worst.max((sin_bounded(x) - x.sin()).abs());
+        }
+        assert!(worst < 1e-13, "{worst}");
+        assert_eq!(sin_bounded(4.0), 4f64.sin());
+    }
 
     #[test]
     fn cornering_stiffness_matches_the_coefficients() {
