@@ -126,10 +126,17 @@ fn step_steer_both_controllers_track_after_the_transient() {
 
 #[test]
 fn dlc_paper_settings_report() {
-    // Table 5 as given: 95 km/h, mu 0.75, ISO 3888-2, 1.5 s preview driver.
+    // Table 5 as given: 95 km/h, mu 0.75, ISO 3888-2, 1.5 s preview driver (the dlc default
+    // preview is 0.7 s; the paper's 1.5 s is asked for here).
     let s: Vec<_> = MODES
         .iter()
-        .map(|&m| run(ScenarioName::Dlc, m, ScenarioOptions::default()).summary)
+        .map(|&m| {
+            let opts = ScenarioOptions {
+                preview_s: Some(1.5),
+                ..Default::default()
+            };
+            run(ScenarioName::Dlc, m, opts).summary
+        })
         .collect();
     for (m, x) in MODES.iter().zip(&s) {
         eprintln!("dlc {m:?}: {}", x.line());

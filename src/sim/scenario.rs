@@ -3,9 +3,11 @@
 //! * `step-steer`: paper Table 3. 80 km/h, mu 0.9, no pedal, a 45 deg steering-wheel step at
 //!   t = 1.0 s. A hand wheel cannot jump: the step is a ramp of 0.1 s (450 deg/s, inside the
 //!   200-500 deg/s of ISO 7401 step inputs).
-//! * `dlc`: paper Table 5. 95 km/h entry, mu 0.75, no pedal, the preview driver (1.5 s)
-//!   following the centre line of an ISO 3888-2 double lane change whose gate widths come from
-//!   the vehicle's body width. The gates begin 50 m after the start.
+//! * `dlc`: paper Table 5. 95 km/h entry, mu 0.75, no pedal, an ISO 3888-2 double lane change
+//!   whose gate widths come from the vehicle's body width; the gates begin 50 m after the
+//!   start. The preview driver (0.7 s by default, see [`DLC_PREVIEW_S`]; the paper's 1.5 s
+//!   with `--preview-s 1.5`) follows [`Course::reference_line`]. The default duration covers
+//!   the whole course at the entry speed plus 2 s.
 //! * `profile`: open-loop steering from a `t_s,steer_wheel_deg` CSV.
 //! * `path`: the preview driver following an `x_m,y_m` CSV path (start at the origin, +x).
 
@@ -119,19 +121,47 @@ impl Course {
         }
     }
 
-    /// The centre line through the gates, joined by straight lines across the open sections,
-    /// from x = 0 to `x_end`.
-    pub fn centre_line(&self, x_end: f64) -> Vec<(f64, f64)> {
-        let mut pts = vec![(0.0, 0.0)];
-        for g in &self.gates {
-            let yc = 0.5 * (g.y_left_m + g.y_right_m);
-            pts.push((g.x0_m, yc));
-            pts.push((g.x1_m, yc));
-        }
-        let last = pts[pts.len() - 1];
-        pts.push((x_end.max(last.0 + 1.0), last.1));
+    /// The reference line the dlc driver follows, from x = 0 to `x_end` (points every 0.5 m):
+    /// straight on each gate's centre line inside the gate, and across each open section a
+    /// quintic transition `y0 + (y1 - y0) (10 s^3 - 15 s^4 + 6 s^5)` from the end of one gate
+    /// to the start of the next, so heading and curvature are continuous (zero at both ends).
+    /// The line is laid for a preview driver: it begins the transitions no earlier than the
+    /// gate ends, since the driver already cuts the corner by about half its preview; with the
+    /// default 0.7 s preview the passive car passes on mu 0.75 up to 55 km/h.
+    pub fn reference_line(&self, x_end: f64) -> Vec<(f64, f64)> {
+        let centre = |g: &Gate| 0.5 * (g.y_left_m + g.y_right_m);
+        let y_at = |x: f64| {
+            let first = match self.gates.first() {
+                Some(g) => g,
+                None => return 0.0,
+            };
+            let mut y = centre(first);
+            for w in self.gates.windows(2) {
+                let (a, b) = (&w[0], &w[1]);
+                if x <= a.x1_m {
+                    break;
+                }
+                let s = ((x - a.x1_m) / (b.x0_m - a.x1_m)).clamp(0.0, 1.0);
+                let h = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                y = centre(a) + (centre(b) - centre(a)) * h;
+            }
+            y
+        };
+        let x_end = x_end.max(self.gates.last().map_or(0.0, |g| g.x1_m) + 1.0);
+        let n = (x_end / 0.5).ceil() as usize;
+        let mut pts = (0..=n)
+            .map(|i| {
+                let x = (i as f64 * 0.5).min(x_end);
+                (x, y_at(x))
+            })
+            .collect::<Vec<_>>();
         pts.dedup_by(|a, b| (a.0 - b.0).abs() < 1e-9);
         pts
+    }
+
+    /// [m] where the vehicle's CG is when its rear leaves the last gate.
+    pub fn end_x_m(&self, v: &VehicleParams) -> f64 {
+        self.gates.last().map_or(0.0, |g| g.x1_m) + v.cg_to_rear_m()
     }
 }
 
@@ -243,6 +273,12 @@ pub struct Scenario {
 /// [m] where the double lane change's first gate begins.
 pub const DLC_ENTRY_X_M: f64 = 50.0;
 
+/// [s] default preview of the dlc driver. Not the paper's 1.5 s (Table 5, still available
+/// with `--preview-s 1.5`): a 1.5 s MacAdam driver averages the 3.6 m offset over 40 m ahead
+/// and misses the gates at any speed. 0.7 s, a practised test driver's look-ahead, passes
+/// the course with the passive car on mu 0.75 at moderate speed (40-55 km/h).
+pub const DLC_PREVIEW_S: f64 = 0.7;
+
 fn check_option(name: ScenarioName, what: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
@@ -263,16 +299,29 @@ impl Scenario {
     ) -> Result<Scenario, SimError> {
         let (speed_kph, mu, duration_s) = match name {
             ScenarioName::StepSteer => (80.0, 0.9, 8.0),
-            ScenarioName::Dlc => (95.0, 0.75, 8.0),
+            // Duration: filled in below from the speed (the whole course plus 2 s).
+            ScenarioName::Dlc => (95.0, 0.75, f64::NAN),
             ScenarioName::Profile | ScenarioName::Path => (80.0, 0.9, 10.0),
         };
         let speed_kph = opts.speed_kph.unwrap_or(speed_kph);
         let mu = opts.mu.unwrap_or(mu);
-        let duration_s = opts.duration_s.unwrap_or(duration_s);
         check_option(name, "--speed-kph", speed_kph, 10.0, 250.0)?;
+        let dlc_course = Course::iso3888_2(v.body_width_m, DLC_ENTRY_X_M);
+        let duration_s = match (opts.duration_s, name) {
+            (Some(d), _) => d,
+            // Long enough to pass the last gate at the entry speed (the car coasts, slowing
+            // a little), and 2 s more to see how it settles.
+            (None, ScenarioName::Dlc) => {
+                (dlc_course.end_x_m(v) / (speed_kph / 3.6) + 2.0).min(3600.0)
+            }
+            (None, _) => duration_s,
+        };
         check_option(name, "--mu", mu, 0.05, 1.5)?;
         check_option(name, "--duration-s", duration_s, 0.01, 3600.0)?;
         let mut preview = PreviewSettings::default();
+        if name == ScenarioName::Dlc {
+            preview.preview_s = DLC_PREVIEW_S;
+        }
         if let Some(p) = opts.preview_s {
             check_option(name, "--preview-s", p, 0.1, 5.0)?;
             preview.preview_s = p;
@@ -288,9 +337,9 @@ impl Scenario {
                 "step-steer",
             )?),
             ScenarioName::Dlc => {
-                let c = Course::iso3888_2(v.body_width_m, DLC_ENTRY_X_M);
+                let c = dlc_course;
                 let x_end = speed_kph / 3.6 * duration_s + 200.0;
-                let path = Path::new(&c.centre_line(x_end), "dlc")?;
+                let path = Path::new(&c.reference_line(x_end), "dlc")?;
                 course = Some(c);
                 Driver::Preview(PreviewDriver::new(path, v, preview))
             }
@@ -332,9 +381,24 @@ mod tests {
             (g[1].x0_m, g[1].x1_m, g[2].x0_m, g[2].x1_m),
             (25.5, 36.5, 49.0, 61.0)
         );
-        let line = c.centre_line(200.0);
+        let line = c.reference_line(200.0);
         assert_eq!(line.first(), Some(&(0.0, 0.0)));
         assert!(line.windows(2).all(|w| w[1].0 > w[0].0));
+        // On each gate's centre inside the gate; smooth (small second differences) between.
+        for &(x, y) in &line {
+            for gate in g {
+                if x >= gate.x0_m && x <= gate.x1_m {
+                    assert!((y - 0.5 * (gate.y_left_m + gate.y_right_m)).abs() < 1e-9);
+                }
+            }
+        }
+        let y3 = 0.5 * (g[1].y_left_m + g[1].y_right_m);
+        // The shorter open section (12.5 m) bends the most: 10/sqrt(3) y3 / L^2.
+        let peak_curv = 5.78 * y3 / 12.5f64.powi(2);
+        for w in line.windows(3) {
+            let curv = (w[2].1 - 2.0 * w[1].1 + w[0].1) / 0.25;
+            assert!(curv.abs() <= peak_curv * 1.01, "{curv} at {}", w[1].0);
+        }
     }
 
     #[test]
