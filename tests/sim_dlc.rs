@@ -30,7 +30,7 @@ fn dlc(mode: Mode, speed_kph: f64, mu: f64) -> Summary {
 #[test]
 fn default_duration_covers_the_course() {
     let v = Config::embedded().vehicle;
-    for kph in [40.0, 60.0, 95.0] {
+    for kph in [35.0, 60.0, 95.0] {
         let s = Scenario::build(
             ScenarioName::Dlc,
             &v,
@@ -41,8 +41,19 @@ fn default_duration_covers_the_course() {
         )
         .unwrap();
         let end = s.course.as_ref().unwrap().end_x_m(&v);
-        // At the entry speed the rear leaves the last gate 2 s before the end.
-        assert!((s.duration_s - (end / (kph / 3.6) + 2.0)).abs() < 1e-9);
+        // The rear leaves the last gate at least 2 s before the end (allowing for the speed
+        // the coasting car loses), and not much later than that.
+        let at_entry_speed = end / (kph / 3.6);
+        assert!(
+            s.duration_s > at_entry_speed + 2.0,
+            "{kph}: {}",
+            s.duration_s
+        );
+        assert!(
+            s.duration_s < 1.5 * at_entry_speed + 2.0,
+            "{kph}: {}",
+            s.duration_s
+        );
     }
 }
 
@@ -56,6 +67,12 @@ fn passive_car_passes_cleanly_at_50_kph_on_mu_075() {
     );
     assert!(lanes.in_lanes(), "{}", s.line());
     assert!(s.peak_abs_beta_rad.to_degrees() < 5.0);
+}
+
+#[test]
+fn slow_entry_still_reaches_the_last_gate() {
+    let lanes = dlc(Mode::Off, 30.0, 0.75).lanes.unwrap();
+    assert!(lanes.reached_end);
 }
 
 #[test]

@@ -279,6 +279,24 @@ pub const DLC_ENTRY_X_M: f64 = 50.0;
 /// the course with the passive car on mu 0.75 at moderate speed (40-55 km/h).
 pub const DLC_PREVIEW_S: f64 = 0.7;
 
+/// [m/s2] coasting deceleration the dlc duration allows for (no pedal: rolling resistance
+/// and drag, about 0.24 m/s2 at 80 km/h, more with the tires' cornering drag).
+const DLC_COAST_DECEL_MPS2: f64 = 0.3;
+
+/// [s] default dlc duration: the time for the coasting car (entry speed `u` [m/s], slowing
+/// at [`DLC_COAST_DECEL_MPS2`]) to cover `x_m`, plus 2 s; capped at 60 s for a car too slow
+/// to get there.
+fn dlc_duration_s(x_m: f64, u: f64) -> f64 {
+    let a = DLC_COAST_DECEL_MPS2;
+    let disc = u * u - 2.0 * a * x_m;
+    let t = if disc > 0.0 {
+        (u - disc.sqrt()) / a
+    } else {
+        58.0
+    };
+    (t + 2.0).min(60.0)
+}
+
 fn check_option(name: ScenarioName, what: &str, v: f64, lo: f64, hi: f64) -> Result<(), SimError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
@@ -309,11 +327,8 @@ impl Scenario {
         let dlc_course = Course::iso3888_2(v.body_width_m, DLC_ENTRY_X_M);
         let duration_s = match (opts.duration_s, name) {
             (Some(d), _) => d,
-            // Long enough to pass the last gate at the entry speed (the car coasts, slowing
-            // a little), and 2 s more to see how it settles.
-            (None, ScenarioName::Dlc) => {
-                (dlc_course.end_x_m(v) / (speed_kph / 3.6) + 2.0).min(3600.0)
-            }
+            // Long enough to pass the last gate, and 2 s more to see how it settles.
+            (None, ScenarioName::Dlc) => dlc_duration_s(dlc_course.end_x_m(v), speed_kph / 3.6),
             (None, _) => duration_s,
         };
         check_option(name, "--mu", mu, 0.05, 1.5)?;
