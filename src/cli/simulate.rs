@@ -57,7 +57,8 @@ pub struct Options {
     /// Path CSV `x_m,y_m` for the preview driver (scenario path).
     #[arg(long, value_name = "FILE")]
     pub path: Option<PathBuf>,
-    /// [s] preview window of the path-following driver (default 1.5, paper Table 5).
+    /// [s] preview window of the path-following driver (default: dlc 0.7, path 1.5; paper
+    /// Table 5: 1.5).
     #[arg(long)]
     pub preview_s: Option<f64>,
     /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
