@@ -22,7 +22,7 @@ use crate::vehicle::VehicleParams;
 pub enum ScenarioName {
     /// Paper Table 3: 80 km/h, mu 0.9, 45 deg steering-wheel step at 1.0 s.
     StepSteer,
-    /// Paper Table 5: 95 km/h, mu 0.75, ISO 3888-2 double lane change, 1.5 s preview driver.
+    /// Paper Table 5: 95 km/h, mu 0.75, ISO 3888-2 double lane change, 0.7 s preview driver.
     Dlc,
     /// Open-loop steering from `--steer-profile FILE`.
     Profile,
