@@ -311,8 +311,7 @@ fn cycle_thread<C: Core>(mut cx: CycleCtx<C>) -> CycleThreadResult {
     let mut shutdown_complete = false;
     loop {
         let wake = timer.wait();
-        let now_us = cx.tb.at_mono_ns(wake.woke_ns);
-        let now_s = us_to_s(now_us);
+        let woke_us = cx.tb.at_mono_ns(wake.woke_ns);
 
         // Inputs: every frame received so far, in receive order.
         let mut newest_input_us: Option<u64> = None;
@@ -323,6 +322,11 @@ fn cycle_thread<C: Core>(mut cx: CycleCtx<C>) -> CycleThreadResult {
                 r.push(item.t_us, &item.frame);
             }
         }
+        // A frame can arrive between the wake-up and the end of the drain: the cycle's time is
+        // never earlier than the newest input it sees, so time runs forwards for the core and
+        // in the record.
+        let now_us = woke_us.max(newest_input_us.unwrap_or(0));
+        let now_s = us_to_s(now_us);
 
         let stop_requested =
             cx.stop.load(Ordering::Relaxed) || cx.max_cycles.is_some_and(|m| total.cycles >= m);
