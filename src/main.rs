@@ -26,6 +26,8 @@ enum Command {
     Dbc(cli::dbc::Args),
     /// Feed a recorded candump log through the controller offline; write its torque frames.
     Replay(cli::replay::Args),
+    /// The tuning study: every controller and weight set through the lane change and the step steer.
+    Sweep(cli::sweep::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +39,7 @@ fn main() -> std::process::ExitCode {
         Command::Decode(a) => cli::decode::run(a),
         Command::Dbc(a) => cli::dbc::run(a),
         Command::Replay(a) => cli::replay::run(a),
+        Command::Sweep(a) => cli::sweep::run(a),
     };
     match result {
         Ok(code) => code,

@@ -7,3 +7,4 @@ pub mod replay;
 pub mod run;
 pub mod sim_ecu;
 pub mod simulate;
+pub mod sweep;

@@ -65,8 +65,8 @@ pub struct Args {
     /// Configuration TOML (default: the embedded SUV and controller).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Low-level controller.
-    #[arg(long, value_enum, default_value_t = Mode::Mpc)]
+    /// Low-level controller (default: `tvgw run`'s, mpc-coupled).
+    #[arg(long, value_enum, default_value_t = Mode::default())]
     pub controller: Mode,
     /// Write the replayed frames here (candump -L); default stdout.
     #[arg(short = 'o', long)]

@@ -19,7 +19,7 @@ use tvgw::can::map::SignalMap;
 use tvgw::can::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::can::Network;
 use tvgw::config::Config;
-use tvgw::control::Mode;
+use tvgw::control::{Mode, Preset};
 use tvgw::gateway::core::PipelineCore;
 use tvgw::gateway::daemon::{self, DaemonOptions, Transport};
 use tvgw::gateway::record;
@@ -41,9 +41,13 @@ pub struct Args {
     /// Configuration TOML (default: the embedded SUV and controller).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Low-level controller.
-    #[arg(long, value_enum, default_value_t = Mode::Mpc)]
-    pub controller: Mode,
+    /// Low-level controller (default: the preset's, mpc-coupled for `tuned`).
+    #[arg(long, value_enum)]
+    pub controller: Option<Mode>,
+    /// Controller tuning: `paper` (Table 4, mpc) or `tuned` (the study's defaults); without
+    /// it, the configuration's `[controller]` values.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
     /// Print cycle statistics every `[gateway] stats_interval_s` (a summary is always
     /// printed on exit).
     #[arg(long)]
@@ -93,9 +97,15 @@ pub fn load_network_and_map(
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     init_tracing();
-    let config = load_config(args.config.as_deref())?;
+    let mut config = load_config(args.config.as_deref())?;
+    if let Some(p) = args.preset {
+        p.apply(&mut config.controller);
+    }
+    let mode = args
+        .controller
+        .unwrap_or(args.preset.unwrap_or_default().mode());
     let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
-    let gateway = Gateway::new(&config, net, map, args.controller)?;
+    let gateway = Gateway::new(&config, net, map, mode)?;
     let mut params = config.gateway.clone();
     // The period is the torque messages' cycle time in the DBC; [gateway] period_us must
     // agree, or the receivers' timeouts would not fit what is sent.
@@ -147,7 +157,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     tracing::info!(
         "tvgw run on {}: controller {:?}, period {} us{}",
         args.iface,
-        args.controller,
+        mode,
         params.period_us,
         args.record
             .as_ref()

@@ -11,7 +11,7 @@ use anyhow::Context;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
-use tvgw::control::Mode;
+use tvgw::control::{Mode, Preset};
 use tvgw::pipeline::Gateway;
 use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
@@ -25,9 +25,9 @@ pub struct Args {
     /// The maneuver: step-steer (paper Table 3), dlc (Table 5, ISO 3888-2), profile, path.
     #[arg(long, value_enum)]
     pub scenario: ScenarioName,
-    /// The low-level controller.
-    #[arg(long, value_enum, default_value_t = Mode::Mpc)]
-    pub controller: Mode,
+    /// The low-level controller (default: the preset's, mpc-coupled for `tuned`).
+    #[arg(long, value_enum)]
+    pub controller: Option<Mode>,
     /// Run off, nonpredictive and mpc and overlay them.
     #[arg(long)]
     pub compare: bool,
@@ -51,6 +51,10 @@ pub struct Options {
     /// Configuration TOML (vehicle, controller, plant, ...); default: the embedded SUV.
     #[arg(long, value_name = "FILE")]
     pub vehicle: Option<PathBuf>,
+    /// Controller tuning: `paper` (Table 4, mpc) or `tuned` (the study's defaults); without
+    /// it, the configuration's `[controller]` values.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
     /// Steering profile CSV `t_s,steer_wheel_deg` (scenario profile).
     #[arg(long, value_name = "FILE")]
     pub steer_profile: Option<PathBuf>,
@@ -113,6 +117,9 @@ struct Setup {
 
 fn setup(scenario: ScenarioName, args: &Options) -> anyhow::Result<Setup> {
     let mut config = Config::load(args.vehicle.as_deref())?;
+    if let Some(p) = args.preset {
+        p.apply(&mut config.controller);
+    }
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
@@ -181,7 +188,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let modes: Vec<Mode> = if args.compare {
         vec![Mode::Off, Mode::Nonpredictive, Mode::Mpc]
     } else {
-        vec![args.controller]
+        vec![args
+            .controller
+            .unwrap_or(args.opts.preset.unwrap_or_default().mode())]
     };
     let mut runs = Vec::new();
     for &mode in &modes {

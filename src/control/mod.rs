@@ -43,7 +43,7 @@ pub mod riccati;
 
 pub use controller::{Controller, ControllerStatus};
 pub use estimator::Estimate;
-pub use params::{ControllerParams, MAX_HORIZON};
+pub use params::{ControllerParams, Preset, MAX_HORIZON};
 
 /// Physical inputs of one control cycle, as decoded from the bus and validated.
 /// SI units, ISO 8855 axes (x forward, y left, z up; left turns positive).
@@ -99,10 +99,11 @@ pub enum Mode {
     /// The non-predictive closed-form allocation of Eq 8.
     Nonpredictive,
     /// The paper's closed-form MPC, Eq 19.
-    #[default]
     Mpc,
     /// Beyond the paper: a closed-form MPC whose predictions include the effect of its own
     /// earlier moves (yaw dynamics of Eq 16, lateral force rates of Eq 14, motor lag),
-    /// solved in O(N) by a Riccati recursion.
+    /// solved in O(N) by a Riccati recursion. The default: the tuning study (docs/tuning.md)
+    /// found it the fastest and best-tracking mode at the limit.
+    #[default]
     MpcCoupled,
 }

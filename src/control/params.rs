@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::Mode;
 use crate::vehicle::{require_positive, ParamError};
 
 /// Largest prediction horizon N the fixed-size MPC storage holds (Eq 10 sums k = 1..N).
@@ -64,18 +65,19 @@ pub struct ControllerParams {
     /// `yaw_gain`). Table 4's P = 15000 makes the reference moment model
     /// Iz dr/dt = P (r_d - r) slower than the passive car (Iz / P = 0.31 s); the faithful
     /// modes degrade at higher P (they do not predict their own moves), the coupled one
-    /// improves: 80000 (Iz / P = 58 ms) had the lowest yaw-rate error in the step steer and
-    /// the limit lane changes of the tuning runs.
+    /// improves: 80000 (Iz / P = 58 ms) passed the lane change at the highest entry speeds of
+    /// the tuning study with a step-steer t90 of half the passive car's (150000 tracks closer
+    /// but loses stability above 55-85 km/h; 40000 rises no faster than the passive car).
     pub coupled_yaw_gain: f64,
     /// [-] `mpc-coupled` only: gamma of the tire-capacity penalty w = gamma (rho^2)^n.
     /// Scale: the penalty's pull on a wheel is w (F + c), set against the error drive
     /// Af' WE E (about 0.8 E per wheel, E of a few kNm at the limit), not against Wdf alone;
-    /// with F about 1 kN it acts once w is of order 1 (gamma 1..5 with n = 12: w of 0.02..0.1
-    /// at rho 0.8, 1..5 at rho 1). In the closed loop on our plant every acting penalty made
-    /// the limit lane changes worse: gamma 5 spun the car at mu 0.5 (peak beta 20 deg),
-    /// gamma >= 20 at mu 0.75, because it takes the stabilising moment away exactly when all
-    /// four tires saturate. The default keeps the paper's gamma, which leaves the penalty
-    /// inactive (w = 0.006 at rho = 1), with the steeper n = 12.
+    /// with F about 1 kN it acts once w is of order 1 (gamma 1 with n = 12: w of 0.07 at
+    /// rho 0.8, 1 at rho 1). Default 1, from the tuning study (docs/tuning.md): against the
+    /// inactive 0.006 it raised the mu 0.5 lane-change limit from 45 to 50 km/h and the speed
+    /// up to which the car stays under 5 deg of sideslip from 70 to 115 km/h (mu 0.75) and
+    /// from 55 to 65 km/h (mu 0.5). Stronger penalties (gamma 5 and up) take the stabilising
+    /// moment away when all four tires saturate and spin the car at mu 0.5.
     pub coupled_penalty_gain: f64,
     /// [-] `mpc-coupled` only: exponent n of the tire-capacity penalty (see above).
     pub coupled_penalty_exponent: u32,
@@ -115,10 +117,80 @@ impl Default for ControllerParams {
             derivative_cutoff_hz: 15.0,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
-            coupled_penalty_gain: 0.006,
+            coupled_penalty_gain: 1.0,
             coupled_penalty_exponent: 12,
             coupled_smoothness_weight: 0.0,
             coupled_motor_lag: true,
+        }
+    }
+}
+
+/// A named set of the controller's tuning (`--preset` of `tvgw run` and `tvgw simulate`):
+/// which low-level mode runs and the weights it uses. The estimator and limit fields are not
+/// part of a preset.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// The paper exactly: `mpc` (Eq 19) with Table 4's P 15000, WE diag(0,0,1), Wdf 80,
+    /// gamma 0.006, n 6, Ws 80, N 10 (also in the `mpc-coupled` fields, for comparison).
+    Paper,
+    /// The defaults chosen by the tuning study (docs/tuning.md): `mpc-coupled` with its
+    /// tuned weights; the faithful modes keep Table 4.
+    #[default]
+    Tuned,
+}
+
+impl Preset {
+    /// The low-level mode of the preset.
+    pub fn mode(self) -> Mode {
+        match self {
+            Preset::Paper => Mode::Mpc,
+            Preset::Tuned => Mode::default(),
+        }
+    }
+
+    /// The preset's tuning fields written into `p` (sample time, P, WE, Wdf, the penalties,
+    /// Ws, N and the `coupled_*` weights); everything else in `p` is kept.
+    pub fn apply(self, p: &mut ControllerParams) {
+        let src = match self {
+            Preset::Paper => ControllerParams::paper(),
+            Preset::Tuned => ControllerParams::default(),
+        };
+        p.sample_time_s = src.sample_time_s;
+        p.yaw_gain = src.yaw_gain;
+        p.error_weight = src.error_weight;
+        p.effort_weight = src.effort_weight;
+        p.penalty_gain = src.penalty_gain;
+        p.penalty_exponent = src.penalty_exponent;
+        p.smoothness_weight = src.smoothness_weight;
+        p.horizon = src.horizon;
+        p.coupling = src.coupling;
+        p.coupled_yaw_gain = src.coupled_yaw_gain;
+        p.coupled_penalty_gain = src.coupled_penalty_gain;
+        p.coupled_penalty_exponent = src.coupled_penalty_exponent;
+        p.coupled_smoothness_weight = src.coupled_smoothness_weight;
+        p.coupled_motor_lag = src.coupled_motor_lag;
+    }
+}
+
+impl ControllerParams {
+    /// The paper's Table 4 exactly (Ts 5 ms, P 15000, WE diag(0, 0, 1), Wdf 80, gamma 0.006,
+    /// n 6, Ws 80, N 10), with the same P, penalty and Ws in the `mpc-coupled` fields; the
+    /// estimator settings are the defaults (the paper has none).
+    pub fn paper() -> Self {
+        Self {
+            sample_time_s: 0.005,
+            yaw_gain: 15_000.0,
+            error_weight: [0.0, 0.0, 1.0],
+            effort_weight: 80.0,
+            penalty_gain: 0.006,
+            penalty_exponent: 6,
+            smoothness_weight: 80.0,
+            horizon: 10,
+            coupled_yaw_gain: 15_000.0,
+            coupled_penalty_gain: 0.006,
+            coupled_penalty_exponent: 6,
+            coupled_smoothness_weight: 80.0,
+            ..Self::default()
         }
     }
 }
@@ -219,14 +291,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_are_table_4_and_valid() {
-        let p = ControllerParams::default();
+    fn paper_preset_is_table_4_and_valid() {
+        let p = ControllerParams::paper();
         p.validate().unwrap();
         assert_eq!(p.yaw_gain, 15_000.0);
         assert_eq!(p.error_weight, [0.0, 0.0, 1.0]);
         assert_eq!((p.effort_weight, p.smoothness_weight), (80.0, 80.0));
         assert_eq!((p.penalty_gain, p.penalty_exponent), (0.006, 6));
         assert_eq!((p.horizon, p.sample_time_s), (10, 0.005));
+        assert_eq!(p.coupled_yaw_gain, 15_000.0);
+        ControllerParams::default().validate().unwrap();
+        let mut q = ControllerParams::default();
+        Preset::Paper.apply(&mut q);
+        assert_eq!(q, p);
+        Preset::Tuned.apply(&mut q);
+        assert_eq!(q, ControllerParams::default());
+        assert_eq!(Preset::Paper.mode(), Mode::Mpc);
     }
 
     #[test]

@@ -25,6 +25,7 @@ pub mod plant;
 pub mod plot;
 pub mod scenario;
 pub mod sensors;
+pub mod study;
 pub mod tire;
 pub mod trace;
 

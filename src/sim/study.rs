@@ -1,0 +1,698 @@
+//! The tuning study behind the controller's defaults: every controller and weight set of a
+//! grid driven through the ISO 3888-2 double lane change over a range of entry speeds on two
+//! road frictions, and through the step steer, each run the whole closed loop (plant, sensor
+//! frames, the gateway's per-cycle core, torque frames). Runs are independent and
+//! deterministic, so they run in parallel (rayon) and the result does not depend on the
+//! number of threads.
+//!
+//! Pure: builds the runs, runs them, returns rows; files and plots are the CLI's.
+
+use std::io::Write;
+
+use rayon::prelude::*;
+
+use super::closed_loop::{self, SimVehicle, Summary};
+use super::scenario::{Scenario, ScenarioName, ScenarioOptions};
+use crate::can::map::SignalMap;
+use crate::can::Network;
+use crate::config::Config;
+use crate::control::{ControllerParams, Mode};
+use crate::pipeline::Gateway;
+
+/// [rad] a lane change passes only with peak |beta| under 5 deg (a car that slides that far
+/// is not under the driver's control any more, even if its wheels miss the cones).
+pub const BETA_LIMIT_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
+/// The weights that matter, for whichever mode they are applied to. For `nonpredictive` and
+/// `mpc` they set `yaw_gain`, `smoothness_weight`, `penalty_gain`, `penalty_exponent`,
+/// `horizon`; for `mpc-coupled` their `coupled_*` counterparts and `horizon`. `off` ignores
+/// them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    /// [Nm/(rad/s)] P of Eq 17.
+    pub yaw_gain: f64,
+    /// [-] Ws (Eq 10; `mpc-coupled`: on dF_1 - dF_0 only).
+    pub smoothness: f64,
+    /// [-] gamma of the tire-capacity penalty w = gamma (rho^2)^n.
+    pub penalty_gain: f64,
+    /// [-] n of the penalty.
+    pub penalty_exponent: u32,
+    /// [-] MPC horizon N.
+    pub horizon: usize,
+}
+
+impl Weights {
+    /// The weights `mode` uses in `p`.
+    pub fn of(mode: Mode, p: &ControllerParams) -> Weights {
+        match mode {
+            Mode::MpcCoupled => Weights {
+                yaw_gain: p.coupled_yaw_gain,
+                smoothness: p.coupled_smoothness_weight,
+                penalty_gain: p.coupled_penalty_gain,
+                penalty_exponent: p.coupled_penalty_exponent,
+                horizon: p.horizon,
+            },
+            _ => Weights {
+                yaw_gain: p.yaw_gain,
+                smoothness: p.smoothness_weight,
+                penalty_gain: p.penalty_gain,
+                penalty_exponent: p.penalty_exponent,
+                horizon: p.horizon,
+            },
+        }
+    }
+
+    /// Write these weights into `p` where `mode` reads them.
+    pub fn apply(&self, mode: Mode, p: &mut ControllerParams) {
+        p.horizon = self.horizon;
+        match mode {
+            Mode::MpcCoupled => {
+                p.coupled_yaw_gain = self.yaw_gain;
+                p.coupled_smoothness_weight = self.smoothness;
+                p.coupled_penalty_gain = self.penalty_gain;
+                p.coupled_penalty_exponent = self.penalty_exponent;
+            }
+            _ => {
+                p.yaw_gain = self.yaw_gain;
+                p.smoothness_weight = self.smoothness;
+                p.penalty_gain = self.penalty_gain;
+                p.penalty_exponent = self.penalty_exponent;
+            }
+        }
+    }
+}
+
+/// One controller with one weight set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// The low-level controller.
+    pub mode: Mode,
+    /// Its weights.
+    pub weights: Weights,
+}
+
+/// The mode's name as typed on the command line.
+pub fn mode_name(m: Mode) -> &'static str {
+    match m {
+        Mode::Off => "off",
+        Mode::Nonpredictive => "nonpredictive",
+        Mode::Mpc => "mpc",
+        Mode::MpcCoupled => "mpc-coupled",
+    }
+}
+
+impl Candidate {
+    /// A short label: `mpc P=15000 Ws=80 gamma=0.006 n=6 N=10`.
+    pub fn label(&self) -> String {
+        if self.mode == Mode::Off {
+            return "off".into();
+        }
+        let w = &self.weights;
+        let n = if self.mode == Mode::Nonpredictive {
+            String::new()
+        } else {
+            format!(" N={}", w.horizon)
+        };
+        let ws = if self.mode == Mode::Nonpredictive {
+            String::new()
+        } else {
+            format!(" Ws={}", w.smoothness)
+        };
+        format!(
+            "{} P={}{ws} gamma={} n={}{n}",
+            mode_name(self.mode),
+            w.yaw_gain,
+            w.penalty_gain,
+            w.penalty_exponent
+        )
+    }
+}
+
+/// The paper's Table 4 weights (P 15000, Ws 80, gamma 0.006, n 6, N 10).
+pub fn table4() -> Weights {
+    Weights::of(Mode::Mpc, &ControllerParams::paper())
+}
+
+/// The documented grid of the study (docs/tuning.md), 27 weight sets: `off`; the paper's two
+/// controllers at P 15000 (Table 4) and 40000, each with Table 4's penalty and an acting one
+/// (gamma 100, which puts WF at Wdf near rho^2 = 1); `mpc` at Table 4 with Ws 8, N 5 and
+/// N 20; `mpc-coupled` at P 40000 / 80000 / 150000, each with gamma 0.006 (inactive) and 1
+/// (acting) at n 12, Ws 80 on the first move, N 5 and N 20.
+pub fn default_grid() -> Vec<Candidate> {
+    let t4 = table4();
+    let mut g = vec![Candidate {
+        mode: Mode::Off,
+        weights: t4,
+    }];
+    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+        for p in [15_000.0, 40_000.0] {
+            for gamma in [0.006, 100.0] {
+                g.push(Candidate {
+                    mode,
+                    weights: Weights {
+                        yaw_gain: p,
+                        penalty_gain: gamma,
+                        ..t4
+                    },
+                });
+            }
+        }
+    }
+    for (ws, n) in [(8.0, 10), (80.0, 5), (80.0, 20)] {
+        g.push(Candidate {
+            mode: Mode::Mpc,
+            weights: Weights {
+                smoothness: ws,
+                horizon: n,
+                ..t4
+            },
+        });
+    }
+    for p in [40_000.0, 80_000.0, 150_000.0] {
+        for (gamma, ws, n) in [
+            (0.006, 0.0, 10),
+            (1.0, 0.0, 10),
+            (0.006, 80.0, 10),
+            (0.006, 0.0, 5),
+            (0.006, 0.0, 20),
+        ] {
+            g.push(Candidate {
+                mode: Mode::MpcCoupled,
+                weights: Weights {
+                    yaw_gain: p,
+                    smoothness: ws,
+                    penalty_gain: gamma,
+                    penalty_exponent: 12,
+                    horizon: n,
+                },
+            });
+        }
+    }
+    g
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct StudySpec {
+    /// [km/h] double-lane-change entry speeds.
+    pub speeds_kph: Vec<f64>,
+    /// [-] road frictions of the lane change.
+    pub mus: Vec<f64>,
+    /// [s] the preview windows the lane-change driver tries; each lane change counts the
+    /// driver's best attempt (passed, then the smallest cone excursion, then the smallest
+    /// peak |beta|), as an ISO 3888-2 result is a test driver's best of several runs.
+    pub previews_s: Vec<f64>,
+    /// Run the step steer (paper Table 3) too.
+    pub step_steer: bool,
+    /// The controllers and weights.
+    pub candidates: Vec<Candidate>,
+}
+
+impl StudySpec {
+    /// The documented study: 40-120 km/h in 5 km/h steps (the course is geometrically
+    /// passable only below about 80 km/h at mu 0.75 and 65 km/h at mu 0.5, and with the preview
+    /// driver every controller's lane limit lies below 70), mu 0.75 and 0.5, the preview
+    /// driver's best attempt of 0.4-1.0 s in 0.1 s steps but 0.9 (the paper's 1.5 s cuts the course), the
+    /// step steer, [`default_grid`].
+    pub fn documented() -> StudySpec {
+        StudySpec {
+            speeds_kph: (0..=16).map(|k| 40.0 + 5.0 * f64::from(k)).collect(),
+            mus: vec![0.75, 0.5],
+            previews_s: vec![0.4, 0.5, 0.6, 0.7, 0.8, 1.0],
+            step_steer: true,
+            candidates: default_grid(),
+        }
+    }
+}
+
+/// Which maneuver a run drove.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Maneuver {
+    /// ISO 3888-2 at this entry speed [km/h] and friction.
+    Dlc {
+        /// [km/h] entry speed.
+        speed_kph: f64,
+        /// [-] road friction.
+        mu: f64,
+    },
+    /// Paper Table 3: 80 km/h, mu 0.9, 45 deg step.
+    StepSteer,
+}
+
+/// One finished run.
+#[derive(Clone, Debug)]
+pub struct RunRow {
+    /// Index into [`StudySpec::candidates`].
+    pub candidate: usize,
+    /// The maneuver.
+    pub maneuver: Maneuver,
+    /// Its figures.
+    pub summary: Summary,
+    /// [s] the driver preview of the attempt kept (NaN for the step steer).
+    pub preview_s: f64,
+    /// [rad] the largest peak |beta| of all the driver's attempts (stability whatever the
+    /// driver does).
+    pub worst_beta_rad: f64,
+}
+
+impl RunRow {
+    /// The run stayed in the lanes with peak |beta| under 5 deg.
+    pub fn passed(&self) -> bool {
+        self.summary.lanes.is_some_and(|l| l.in_lanes())
+            && self.summary.peak_abs_beta_rad < BETA_LIMIT_RAD
+    }
+}
+
+/// A study could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// A scenario could not be built.
+    #[error(transparent)]
+    Sim(#[from] super::SimError),
+    /// The vehicle side could not be built.
+    #[error(transparent)]
+    Bus(#[from] super::bus::BusError),
+    /// The gateway refused the configuration.
+    #[error(transparent)]
+    Pipeline(#[from] crate::pipeline::PipelineError),
+}
+
+/// [m] the lane change's runs last until the rear axle is 20 m past the last gate (at least
+/// the scenario's 8 s): at 40 km/h 8 s do not reach it.
+fn dlc_duration_s(speed_kph: f64) -> f64 {
+    ((super::scenario::DLC_ENTRY_X_M + 61.0 + 25.0) / (speed_kph / 3.6)).max(8.0)
+}
+
+/// One closed-loop run of `c` through `m` on `config`.
+pub fn run_one(
+    config: &Config,
+    net: &Network,
+    map: &SignalMap,
+    c: &Candidate,
+    m: Maneuver,
+    preview_s: f64,
+) -> Result<Summary, StudyError> {
+    let mut cfg = config.clone();
+    c.weights.apply(c.mode, &mut cfg.controller);
+    let (name, opts) = match m {
+        Maneuver::Dlc { speed_kph, mu } => (
+            ScenarioName::Dlc,
+            ScenarioOptions {
+                speed_kph: Some(speed_kph),
+                mu: Some(mu),
+                preview_s: Some(preview_s),
+                duration_s: Some(dlc_duration_s(speed_kph)),
+                ..Default::default()
+            },
+        ),
+        Maneuver::StepSteer => (ScenarioName::StepSteer, ScenarioOptions::default()),
+    };
+    let scenario = Scenario::build(name, &cfg.vehicle, opts)?;
+    let vehicle = SimVehicle::new(&cfg.vehicle, &cfg.plant, scenario, net, map)?;
+    let mut gw = Gateway::new(&cfg, net.clone(), map.clone(), c.mode)?;
+    Ok(closed_loop::run(vehicle, &mut gw).summary)
+}
+
+/// Every run of `spec`, in parallel on rayon's current pool; rows in a fixed order
+/// (candidate, then maneuver).
+pub fn run_study(
+    config: &Config,
+    net: &Network,
+    map: &SignalMap,
+    spec: &StudySpec,
+) -> Result<Vec<RunRow>, StudyError> {
+    let mut maneuvers = Vec::new();
+    for &mu in &spec.mus {
+        for &speed_kph in &spec.speeds_kph {
+            maneuvers.push(Maneuver::Dlc { speed_kph, mu });
+        }
+    }
+    if spec.step_steer {
+        maneuvers.push(Maneuver::StepSteer);
+    }
+    let jobs: Vec<(usize, Maneuver)> = (0..spec.candidates.len())
+        .flat_map(|c| maneuvers.iter().map(move |&m| (c, m)))
+        .collect();
+    jobs.par_iter()
+        .map(|&(c, m)| best_attempt(config, net, map, spec, c, m))
+        .collect()
+}
+
+/// The lane change driven with each of the spec's previews, the best attempt kept; the
+/// step steer once.
+pub fn best_attempt(
+    config: &Config,
+    net: &Network,
+    map: &SignalMap,
+    spec: &StudySpec,
+    c: usize,
+    m: Maneuver,
+) -> Result<RunRow, StudyError> {
+    let cand = &spec.candidates[c];
+    if m == Maneuver::StepSteer || spec.previews_s.is_empty() {
+        let summary = run_one(config, net, map, cand, m, 1.5)?;
+        return Ok(RunRow {
+            candidate: c,
+            maneuver: m,
+            preview_s: f64::NAN,
+            worst_beta_rad: summary.peak_abs_beta_rad,
+            summary,
+        });
+    }
+    let mut best: Option<RunRow> = None;
+    let mut worst_beta: f64 = 0.0;
+    for &pv in &spec.previews_s {
+        let summary = run_one(config, net, map, cand, m, pv)?;
+        worst_beta = worst_beta.max(summary.peak_abs_beta_rad);
+        let row = RunRow {
+            candidate: c,
+            maneuver: m,
+            summary,
+            preview_s: pv,
+            worst_beta_rad: 0.0,
+        };
+        let key = |r: &RunRow| {
+            (
+                !r.passed(),
+                r.summary
+                    .lanes
+                    .map_or(f64::INFINITY, |l| l.worst_excursion_m),
+                r.summary.peak_abs_beta_rad,
+            )
+        };
+        let better = match &best {
+            None => true,
+            Some(b) => {
+                let (x, y) = (key(&row), key(b));
+                x.0.cmp(&y.0)
+                    .then(x.1.total_cmp(&y.1))
+                    .then(x.2.total_cmp(&y.2))
+                    .is_lt()
+            }
+        };
+        if better {
+            best = Some(row);
+        }
+    }
+    let mut best = best.expect("at least one preview");
+    best.worst_beta_rad = worst_beta;
+    Ok(best)
+}
+
+/// The figures of one candidate on one friction.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MuFigures {
+    /// [-] road friction.
+    pub mu: f64,
+    /// [km/h] highest entry speed up to which every tested speed passed (in the lanes, peak
+    /// |beta| under 5 deg); NaN when the lowest one failed.
+    pub limit_kph: f64,
+    /// [km/h] highest entry speed up to which every attempt of every run kept peak |beta|
+    /// under 5 deg (in the lanes or not: stable); NaN when the lowest one did not.
+    pub stable_kph: f64,
+    /// [rad/s] mean over the speeds of the RMS yaw-rate error.
+    pub mean_rms_yaw_err_radps: f64,
+    /// [-] mean over the speeds of the peak rho2_max.
+    pub mean_peak_rho2_max: f64,
+    /// [s] mean over the speeds of the time with rho2_max >= 0.95.
+    pub mean_time_saturated_s: f64,
+}
+
+/// The figures of one candidate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CandidateFigures {
+    /// Index into the candidates.
+    pub candidate: usize,
+    /// Per friction, in the spec's order.
+    pub per_mu: Vec<MuFigures>,
+    /// [s] step-steer yaw-rate t90 (NaN without the step steer).
+    pub t90_s: f64,
+    /// [%] step-steer overshoot.
+    pub overshoot_pct: f64,
+    /// [rad/s] step-steer RMS yaw-rate error.
+    pub step_rms_yaw_err_radps: f64,
+}
+
+impl CandidateFigures {
+    /// Ranking key, larger is better: the sum of the lane-change limits (a NaN limit counts
+    /// as 0), then of the stable speeds, then the lower mean RMS yaw-rate error.
+    pub fn score(&self) -> (f64, f64, f64) {
+        let z = |x: f64| if x.is_finite() { x } else { 0.0 };
+        let lim = self.per_mu.iter().map(|m| z(m.limit_kph)).sum();
+        let stable = self.per_mu.iter().map(|m| z(m.stable_kph)).sum();
+        let err: f64 = self
+            .per_mu
+            .iter()
+            .map(|m| m.mean_rms_yaw_err_radps)
+            .sum::<f64>();
+        (lim, stable, -err)
+    }
+}
+
+/// Highest x of the leading run of `ok` values (x ascending); NaN when the first fails.
+fn contiguous_limit(points: &[(f64, bool)]) -> f64 {
+    let mut lim = f64::NAN;
+    for &(x, ok) in points {
+        if !ok {
+            break;
+        }
+        lim = x;
+    }
+    lim
+}
+
+/// Reduce the runs to one [`CandidateFigures`] per candidate.
+pub fn figures(spec: &StudySpec, rows: &[RunRow]) -> Vec<CandidateFigures> {
+    (0..spec.candidates.len())
+        .map(|c| {
+            let mine: Vec<&RunRow> = rows.iter().filter(|r| r.candidate == c).collect();
+            let per_mu = spec
+                .mus
+                .iter()
+                .map(|&mu| {
+                    let mut dlc: Vec<(f64, &RunRow)> = mine
+                        .iter()
+                        .filter_map(|r| match r.maneuver {
+                            Maneuver::Dlc { speed_kph, mu: m } if m == mu => Some((speed_kph, *r)),
+                            _ => None,
+                        })
+                        .collect();
+                    dlc.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    let n = dlc.len().max(1) as f64;
+                    let pass: Vec<(f64, bool)> =
+                        dlc.iter().map(|(v, r)| (*v, r.passed())).collect();
+                    let stable: Vec<(f64, bool)> = dlc
+                        .iter()
+                        .map(|(v, r)| (*v, r.worst_beta_rad < BETA_LIMIT_RAD))
+                        .collect();
+                    MuFigures {
+                        mu,
+                        limit_kph: contiguous_limit(&pass),
+                        stable_kph: contiguous_limit(&stable),
+                        mean_rms_yaw_err_radps: dlc
+                            .iter()
+                            .map(|(_, r)| r.summary.rms_yaw_err_radps)
+                            .sum::<f64>()
+                            / n,
+                        mean_peak_rho2_max: dlc
+                            .iter()
+                            .map(|(_, r)| r.summary.peak_rho2_max)
+                            .sum::<f64>()
+                            / n,
+                        mean_time_saturated_s: dlc
+                            .iter()
+                            .map(|(_, r)| r.summary.time_saturated_s)
+                            .sum::<f64>()
+                            / n,
+                    }
+                })
+                .collect();
+            let step = mine.iter().find(|r| r.maneuver == Maneuver::StepSteer);
+            CandidateFigures {
+                candidate: c,
+                per_mu,
+                t90_s: step.map_or(f64::NAN, |r| r.summary.rise_time_s),
+                overshoot_pct: step.map_or(f64::NAN, |r| r.summary.overshoot_pct),
+                step_rms_yaw_err_radps: step.map_or(f64::NAN, |r| r.summary.rms_yaw_err_radps),
+            }
+        })
+        .collect()
+}
+
+/// The best candidate of each mode that the spec holds (by [`CandidateFigures::score`]),
+/// in the order off, nonpredictive, mpc, mpc-coupled.
+pub fn best_per_mode(spec: &StudySpec, figs: &[CandidateFigures]) -> Vec<usize> {
+    let mut out = Vec::new();
+    for mode in [Mode::Off, Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled] {
+        let best = figs
+            .iter()
+            .filter(|f| spec.candidates[f.candidate].mode == mode)
+            .max_by(|a, b| {
+                let (x, y) = (a.score(), b.score());
+                x.0.total_cmp(&y.0)
+                    .then(x.1.total_cmp(&y.1))
+                    .then(x.2.total_cmp(&y.2))
+                    // Ties go to the earlier candidate (the grid lists the simpler first).
+                    .then(b.candidate.cmp(&a.candidate))
+            });
+        if let Some(b) = best {
+            out.push(b.candidate);
+        }
+    }
+    out
+}
+
+/// The per-run CSV: one line per run, SI-free units a tuning engineer reads (deg, deg/s).
+pub fn write_runs_csv<W: Write>(
+    mut w: W,
+    spec: &StudySpec,
+    rows: &[RunRow],
+) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "controller,yaw_gain,smoothness,penalty_gain,penalty_exponent,horizon,maneuver,\
+         speed_kph,mu,preview_s,in_lanes,passed,peak_abs_beta_deg,rms_yaw_err_degps,\
+         peak_yaw_err_degps,overshoot_pct,t90_s,peak_rho2_max,time_saturated_s,\
+         worst_excursion_m,worst_attempt_beta_deg"
+    )?;
+    for r in rows {
+        let c = &spec.candidates[r.candidate];
+        let wt = &c.weights;
+        let (man, v, mu, pv) = match r.maneuver {
+            Maneuver::Dlc { speed_kph, mu } => ("dlc", speed_kph, mu, r.preview_s),
+            Maneuver::StepSteer => ("step-steer", 80.0, 0.9, f64::NAN),
+        };
+        let s = &r.summary;
+        let (in_lanes, exc) = match s.lanes {
+            Some(l) => (if l.in_lanes() { "1" } else { "0" }, l.worst_excursion_m),
+            None => ("", f64::NAN),
+        };
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{man},{v},{mu},{pv},{in_lanes},{},{:.3},{:.3},{:.3},{:.2},{:.3},\
+             {:.4},{:.3},{:.3},{:.3}",
+            mode_name(c.mode),
+            wt.yaw_gain,
+            wt.smoothness,
+            wt.penalty_gain,
+            wt.penalty_exponent,
+            wt.horizon,
+            u8::from(r.passed()),
+            s.peak_abs_beta_rad.to_degrees(),
+            s.rms_yaw_err_radps.to_degrees(),
+            s.peak_yaw_err_radps.to_degrees(),
+            s.overshoot_pct,
+            s.rise_time_s,
+            s.peak_rho2_max,
+            s.time_saturated_s,
+            exc,
+            r.worst_beta_rad.to_degrees(),
+        )?;
+    }
+    Ok(())
+}
+
+fn kph(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.0}")
+    } else {
+        "-".into()
+    }
+}
+
+/// The study's table (Markdown): one line per candidate, best-scoring first within each
+/// mode; t90 also as the ratio to `off`'s.
+pub fn markdown_table(spec: &StudySpec, figs: &[CandidateFigures]) -> String {
+    let off_t90 = figs
+        .iter()
+        .find(|f| spec.candidates[f.candidate].mode == Mode::Off)
+        .map_or(f64::NAN, |f| f.t90_s);
+    let mut s = String::from("| controller |");
+    for m in &spec.mus {
+        s += &format!(
+            " limit mu {m} [km/h] | stable mu {m} [km/h] | RMS err mu {m} [deg/s] | \
+             rho2 peak mu {m} | sat. mu {m} [s] |"
+        );
+    }
+    s += " t90 [s] | t90 / off | overshoot [%] |\n|---|";
+    for _ in &spec.mus {
+        s += "---|---|---|---|---|";
+    }
+    s += "---|---|---|\n";
+    let mut order: Vec<&CandidateFigures> = figs.iter().collect();
+    order.sort_by(|a, b| {
+        let (ma, mb) = (
+            spec.candidates[a.candidate].mode as u8,
+            spec.candidates[b.candidate].mode as u8,
+        );
+        let (x, y) = (a.score(), b.score());
+        ma.cmp(&mb).then(
+            y.0.total_cmp(&x.0)
+                .then(y.1.total_cmp(&x.1))
+                .then(y.2.total_cmp(&x.2)),
+        )
+    });
+    for f in order {
+        s += &format!("| {} |", spec.candidates[f.candidate].label());
+        for m in &f.per_mu {
+            s += &format!(
+                " {} | {} | {:.2} | {:.3} | {:.2} |",
+                kph(m.limit_kph),
+                kph(m.stable_kph),
+                m.mean_rms_yaw_err_radps.to_degrees(),
+                m.mean_peak_rho2_max,
+                m.mean_time_saturated_s
+            );
+        }
+        s += &format!(
+            " {:.3} | {:.2} | {:.1} |\n",
+            f.t90_s,
+            f.t90_s / off_t90,
+            f.overshoot_pct
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_round_trip_through_the_mode_fields() {
+        let w = Weights {
+            yaw_gain: 1.0,
+            smoothness: 2.0,
+            penalty_gain: 3.0,
+            penalty_exponent: 4,
+            horizon: 5,
+        };
+        for mode in [Mode::Mpc, Mode::MpcCoupled] {
+            let mut p = ControllerParams::default();
+            w.apply(mode, &mut p);
+            assert_eq!(Weights::of(mode, &p), w);
+        }
+        let mut p = ControllerParams::default();
+        w.apply(Mode::MpcCoupled, &mut p);
+        assert_eq!(p.yaw_gain, ControllerParams::default().yaw_gain);
+    }
+
+    #[test]
+    fn contiguous_limit_stops_at_the_first_failure() {
+        let pts = [(50.0, true), (55.0, true), (60.0, false), (65.0, true)];
+        assert_eq!(contiguous_limit(&pts), 55.0);
+        assert!(contiguous_limit(&[(50.0, false)]).is_nan());
+    }
+
+    #[test]
+    fn the_documented_grid_is_valid_and_distinct() {
+        let g = default_grid();
+        for (i, a) in g.iter().enumerate() {
+            let mut p = ControllerParams::default();
+            a.weights.apply(a.mode, &mut p);
+            p.validate().unwrap();
+            assert!(g[i + 1..].iter().all(|b| b != a), "{}", a.label());
+        }
+        assert_eq!(StudySpec::documented().speeds_kph.last(), Some(&120.0));
+    }
+}

@@ -1,0 +1,144 @@
+//! Closed-loop checks of the tuned defaults (docs/tuning.md), the whole loop as `tvgw sweep`
+//! runs it: the ISO 3888-2 lane change driven by the preview driver's best attempt and the
+//! step steer, `mpc-coupled` at the defaults against the paper's `nonpredictive` and `mpc`
+//! at Table 4 (`--preset paper`) and the uncontrolled car. Speeds are the ones around the
+//! limits the study found; a handful of runs, so they run in a debug build.
+
+use tvgw::can::map::SignalMap;
+use tvgw::can::Network;
+use tvgw::config::Config;
+use tvgw::control::{ControllerParams, Mode};
+use tvgw::sim::study::{self, Candidate, Maneuver, RunRow, StudySpec, Weights};
+
+struct Bench {
+    config: Config,
+    net: Network,
+    map: SignalMap,
+}
+
+fn bench() -> Bench {
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    Bench {
+        config: Config::embedded(),
+        net,
+        map,
+    }
+}
+
+fn tuned(mode: Mode) -> Candidate {
+    Candidate {
+        mode,
+        weights: Weights::of(mode, &ControllerParams::default()),
+    }
+}
+
+fn paper(mode: Mode) -> Candidate {
+    Candidate {
+        mode,
+        weights: Weights::of(mode, &ControllerParams::paper()),
+    }
+}
+
+/// The best attempt over `previews` of `c` in the lane change at `speed_kph`, `mu`.
+fn dlc(b: &Bench, c: Candidate, speed_kph: f64, mu: f64, previews: &[f64]) -> RunRow {
+    let spec = StudySpec {
+        previews_s: previews.to_vec(),
+        candidates: vec![c],
+        ..StudySpec::documented()
+    };
+    study::best_attempt(
+        &b.config,
+        &b.net,
+        &b.map,
+        &spec,
+        0,
+        Maneuver::Dlc { speed_kph, mu },
+    )
+    .unwrap()
+}
+
+fn all_previews() -> Vec<f64> {
+    StudySpec::documented().previews_s
+}
+
+fn describe(r: &RunRow) -> String {
+    format!("preview {} s: {}", r.preview_s, r.summary.line())
+}
+
+/// mu 0.75: the coupled MPC passes at 55 km/h; neither paper controller passes at 50 km/h
+/// with any of the driver's attempts (both pass at 45, their limit in the study).
+#[test]
+fn coupled_passes_faster_than_the_paper_controllers_at_mu_075() {
+    let b = bench();
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 55.0, 0.75, &[0.4]);
+    assert!(c.passed(), "mpc-coupled at 55 km/h: {}", describe(&c));
+    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+        let r = dlc(&b, paper(mode), 50.0, 0.75, &all_previews());
+        assert!(!r.passed(), "{mode:?} at 50 km/h passed: {}", describe(&r));
+    }
+}
+
+/// mu 0.5: the coupled MPC passes at 50 km/h; neither paper controller passes at 45 km/h
+/// (nor, in the study, at 40).
+#[test]
+fn coupled_passes_faster_than_the_paper_controllers_at_mu_05() {
+    let b = bench();
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.5, &[0.5]);
+    assert!(c.passed(), "mpc-coupled at 50 km/h: {}", describe(&c));
+    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+        let r = dlc(&b, paper(mode), 45.0, 0.5, &all_previews());
+        assert!(!r.passed(), "{mode:?} at 45 km/h passed: {}", describe(&r));
+    }
+}
+
+/// mu 0.75, 45 km/h, the same driver (0.4 s preview): all three pass; the coupled MPC does
+/// it with less tire utilisation and less time at the limit. (At mu 0.5 it does not: it
+/// passes by using the tires' whole capacity longer, see docs/tuning.md.)
+#[test]
+fn coupled_uses_less_of_the_tires_at_mu_075() {
+    let b = bench();
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 45.0, 0.75, &[0.4]);
+    assert!(c.passed(), "mpc-coupled: {}", describe(&c));
+    for mode in [Mode::Nonpredictive, Mode::Mpc] {
+        let r = dlc(&b, paper(mode), 45.0, 0.75, &[0.4]);
+        assert!(r.passed(), "{mode:?}: {}", describe(&r));
+        assert!(
+            c.summary.peak_rho2_max < r.summary.peak_rho2_max,
+            "peak rho2_max: mpc-coupled {:.4} against {mode:?} {:.4}",
+            c.summary.peak_rho2_max,
+            r.summary.peak_rho2_max
+        );
+        assert!(
+            c.summary.time_saturated_s < 0.5 * r.summary.time_saturated_s,
+            "time saturated: mpc-coupled {:.3} s against {mode:?} {:.3} s",
+            c.summary.time_saturated_s,
+            r.summary.time_saturated_s
+        );
+    }
+}
+
+/// Step steer (Table 3): the coupled MPC's yaw-rate t90 is at most 1.2x the passive car's
+/// (the study: 0.52x); the paper's controllers at Table 4 are about 3x.
+#[test]
+fn coupled_step_steer_rises_no_slower_than_the_passive_car() {
+    let b = bench();
+    let run = |c: Candidate| {
+        study::run_one(&b.config, &b.net, &b.map, &c, Maneuver::StepSteer, 1.5).unwrap()
+    };
+    let off = run(tuned(Mode::Off));
+    let coupled = run(tuned(Mode::MpcCoupled));
+    assert!(off.rise_time_s.is_finite() && coupled.rise_time_s.is_finite());
+    assert!(
+        coupled.rise_time_s <= 1.2 * off.rise_time_s,
+        "t90: mpc-coupled {:.3} s, off {:.3} s",
+        coupled.rise_time_s,
+        off.rise_time_s
+    );
+    assert!(
+        coupled.overshoot_pct < 5.0,
+        "overshoot {:.1} %",
+        coupled.overshoot_pct
+    );
+    assert!(coupled.peak_abs_beta_rad < study::BETA_LIMIT_RAD);
+}
