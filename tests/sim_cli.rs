@@ -19,7 +19,7 @@ fn tvgw(args: &[&str]) -> (bool, String, String) {
 fn dlc_with_no_other_arguments_runs_on_embedded_defaults() {
     let (ok, out, err) = tvgw(&["simulate", "--scenario", "dlc"]);
     assert!(ok, "{err}");
-    assert!(out.starts_with("dlc mpc: peak |beta|"), "{out}");
+    assert!(out.starts_with("dlc mpc-coupled: peak |beta|"), "{out}");
     assert!(
         out.contains("rho2_max") && out.contains("RMS yaw-rate error"),
         "{out}"
