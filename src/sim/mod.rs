@@ -26,6 +26,7 @@ pub mod plant;
 pub mod plot;
 pub mod scenario;
 pub mod sensors;
+pub mod study;
 pub mod tire;
 pub mod tire_shape;
 pub mod trace;
