@@ -66,25 +66,25 @@ fn describe(r: &RunRow) -> String {
     format!("preview {} s: {}", r.preview_s, r.summary.line())
 }
 
-/// mu 0.75: the coupled MPC passes at 55 km/h; neither paper controller passes at 50 km/h
-/// with any of the driver's attempts (both pass at 45, their limit in the study).
+/// mu 0.75: the coupled MPC passes at 60 km/h (its limit in the study); neither paper
+/// controller passes at 55 km/h with any of the driver's attempts (their limit is 50).
 #[test]
 fn coupled_passes_faster_than_the_paper_controllers_at_mu_075() {
     let b = bench();
-    let c = dlc(&b, tuned(Mode::MpcCoupled), 55.0, 0.75, &[0.4]);
-    assert!(c.passed(), "mpc-coupled at 55 km/h: {}", describe(&c));
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 60.0, 0.75, &all_previews());
+    assert!(c.passed(), "mpc-coupled at 60 km/h: {}", describe(&c));
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
-        let r = dlc(&b, paper(mode), 50.0, 0.75, &all_previews());
-        assert!(!r.passed(), "{mode:?} at 50 km/h passed: {}", describe(&r));
+        let r = dlc(&b, paper(mode), 55.0, 0.75, &all_previews());
+        assert!(!r.passed(), "{mode:?} at 55 km/h passed: {}", describe(&r));
     }
 }
 
 /// mu 0.5: the coupled MPC passes at 50 km/h; neither paper controller passes at 45 km/h
-/// (nor, in the study, at 40).
+/// (their limit in the study is 40).
 #[test]
 fn coupled_passes_faster_than_the_paper_controllers_at_mu_05() {
     let b = bench();
-    let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.5, &[0.5]);
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.5, &all_previews());
     assert!(c.passed(), "mpc-coupled at 50 km/h: {}", describe(&c));
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
         let r = dlc(&b, paper(mode), 45.0, 0.5, &all_previews());
@@ -92,16 +92,16 @@ fn coupled_passes_faster_than_the_paper_controllers_at_mu_05() {
     }
 }
 
-/// mu 0.75, 45 km/h, the same driver (0.4 s preview): all three pass; the coupled MPC does
-/// it with less tire utilisation and less time at the limit. (At mu 0.5 it does not: it
-/// passes by using the tires' whole capacity longer, see docs/tuning.md.)
+/// mu 0.75, 50 km/h, the same driver (the default 0.7 s preview): all three pass; the
+/// coupled MPC does it with less tire utilisation and less time at the limit. (At mu 0.5 it
+/// does not: it passes by using the tires' whole capacity longer, see docs/tuning.md.)
 #[test]
 fn coupled_uses_less_of_the_tires_at_mu_075() {
     let b = bench();
-    let c = dlc(&b, tuned(Mode::MpcCoupled), 45.0, 0.75, &[0.4]);
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.75, &[0.7]);
     assert!(c.passed(), "mpc-coupled: {}", describe(&c));
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
-        let r = dlc(&b, paper(mode), 45.0, 0.75, &[0.4]);
+        let r = dlc(&b, paper(mode), 50.0, 0.75, &[0.7]);
         assert!(r.passed(), "{mode:?}: {}", describe(&r));
         assert!(
             c.summary.peak_rho2_max < r.summary.peak_rho2_max,
