@@ -148,6 +148,9 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
             "-o",
             dir.path().join("replayed.log").to_str().unwrap(),
             "--check",
+            // The controller the daemon above ran.
+            "--controller",
+            "mpc",
         ])
         .output()
         .unwrap();
