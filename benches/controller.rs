@@ -12,7 +12,7 @@
 //! * `controller_step/{nonpredictive,mpc,mpc_coupled}`: estimate + high level + low level +
 //!   limits for one cycle of a sinusoidal-steering run.
 //!
-//! Medians of one run on a 2-core machine shared with other builds (load average 10, so
+//! Medians of one run on a busy 2-core machine (load average 10, so
 //! absolute times are inflated; compare the ratios, measured side by side):
 //!
 //! | benchmark | median | ratio |
