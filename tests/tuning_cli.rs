@@ -25,13 +25,13 @@ fn a_small_sweep_writes_csv_table_and_figure() {
         "sweep",
         "--quick",
         "--speed-min-kph",
-        "45",
+        "50",
         "--speed-max-kph",
-        "45",
+        "50",
         "--mu",
         "0.75",
         "--preview-s",
-        "0.4",
+        "0.7",
         "--jobs",
         "2",
         "--out",
@@ -55,7 +55,7 @@ fn a_small_sweep_writes_csv_table_and_figure() {
     assert!(
         lines
             .iter()
-            .any(|l| l.starts_with("mpc-coupled,80000,0,1,12,10,dlc,45,0.75,0.4,1,1,")),
+            .any(|l| l.starts_with("mpc-coupled,80000,0,1,12,10,dlc,50,0.75,0.7,1,1,")),
         "{text}"
     );
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
