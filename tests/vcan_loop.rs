@@ -51,6 +51,17 @@ struct LoopRun {
     real_time: bool,
 }
 
+/// The scenario arguments of both runs. The lane change uses the paper's Table 5 driver
+/// (1.5 s preview), which keeps the tires well inside their capacity: at the friction limit
+/// (the default 0.7 s driver at 95 km/h) the outcome turns on single cycles, and the
+/// comparison would measure the emulator's timing, not the transport.
+fn scenario_args(scenario: &str) -> Vec<&str> {
+    match scenario {
+        "dlc" => vec!["--scenario", "dlc", "--preview-s", "1.5"],
+        other => vec!["--scenario", other],
+    }
+}
+
 /// Gateway, vehicle and candump on `iface` for `scenario`; the gateway is stopped with
 /// SIGINT once the vehicle is done.
 fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
@@ -73,19 +84,17 @@ fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
     let mut sim = Proc::spawn(
         "sim-ecu",
         dir.path(),
-        Command::new(tvgw()).args([
-            "sim-ecu",
-            "--iface",
-            iface,
-            "--scenario",
-            scenario,
-            "--duration-s",
-            &duration_s.to_string(),
-            "--wait-s",
-            "20",
-            "--trace",
-            trace.to_str().unwrap(),
-        ]),
+        Command::new(tvgw())
+            .args(["sim-ecu", "--iface", iface])
+            .args(scenario_args(scenario))
+            .args([
+                "--duration-s",
+                &duration_s.to_string(),
+                "--wait-s",
+                "20",
+                "--trace",
+                trace.to_str().unwrap(),
+            ]),
     );
     let st = sim.wait(Duration::from_secs_f64(duration_s * 10.0 + 60.0));
     let sim_err = std::fs::read_to_string(dir.path().join("sim-ecu.err")).unwrap();
@@ -136,10 +145,9 @@ fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
 fn offline(dir: &Path, scenario: &str, duration_s: f64) -> std::path::PathBuf {
     let trace = dir.join("offline.csv");
     let st = Command::new(tvgw())
+        .args(["simulate"])
+        .args(scenario_args(scenario))
         .args([
-            "simulate",
-            "--scenario",
-            scenario,
             "--duration-s",
             &duration_s.to_string(),
             "--trace",
