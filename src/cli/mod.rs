@@ -5,6 +5,7 @@ pub mod dbc;
 pub mod decode;
 pub mod replay;
 pub mod run;
+pub mod scenario;
 pub mod sim_ecu;
 pub mod simulate;
 pub mod sweep;

@@ -15,9 +15,8 @@ use tvgw::can::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::gateway::daemon::Transport;
 use tvgw::gateway::vehicle::{self, VehicleOptions};
 use tvgw::sim::closed_loop::SimVehicle;
-use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
 use tvgw::sim::faults::{FaultInjector, FaultSpec};
-use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+use tvgw::sim::scenario::ScenarioName;
 use tvgw::sim::trace::write_trace;
 use tvgw::sim::SensorNoise;
 
@@ -32,24 +31,9 @@ pub struct Args {
     /// The maneuver.
     #[arg(long, value_enum)]
     pub scenario: ScenarioName,
-    /// [km/h] initial speed (default: the scenario's).
-    #[arg(long)]
-    pub speed_kph: Option<f64>,
-    /// [-] road friction (default: the scenario's).
-    #[arg(long)]
-    pub mu: Option<f64>,
-    /// [s] maneuver length (default: the scenario's).
-    #[arg(long)]
-    pub duration_s: Option<f64>,
-    /// [s] preview of the path-following driver.
-    #[arg(long)]
-    pub preview_s: Option<f64>,
-    /// Steering profile CSV (`t_s,steer_wheel_deg`) for `--scenario profile`.
-    #[arg(long)]
-    pub steer_profile: Option<PathBuf>,
-    /// Path CSV (`x_m,y_m`) for `--scenario path`.
-    #[arg(long)]
-    pub path: Option<PathBuf>,
+    /// Overrides of the scenario's values and its files.
+    #[command(flatten)]
+    pub scenario_args: super::scenario::ScenarioArgs,
     /// Configuration TOML (vehicle, plant); default: the embedded SUV.
     #[arg(long, alias = "vehicle")]
     pub config: Option<PathBuf>,
@@ -92,29 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         config.plant.sensors.seed = seed;
     }
     let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
-    let read = |p: &PathBuf| {
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
-    };
-    let steer_profile = match &args.steer_profile {
-        Some(p) => Some(SteerProfile::from_csv(&read(p)?, &p.display().to_string())?),
-        None => None,
-    };
-    let path = match &args.path {
-        Some(p) => Some(DrivePath::from_csv(&read(p)?, &p.display().to_string())?),
-        None => None,
-    };
-    let scenario = Scenario::build(
-        args.scenario,
-        &config.vehicle,
-        ScenarioOptions {
-            speed_kph: args.speed_kph,
-            mu: args.mu,
-            duration_s: args.duration_s,
-            preview_s: args.preview_s,
-            steer_profile,
-            path,
-        },
-    )?;
+    let scenario = args.scenario_args.build(args.scenario, &config.vehicle)?;
     anyhow::ensure!(
         args.wait_s.is_finite() && args.wait_s >= 0.0,
         "--wait-s must be a number of seconds >= 0"

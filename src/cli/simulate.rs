@@ -14,9 +14,8 @@ use tvgw::config::Config;
 use tvgw::control::{Mode, Preset};
 use tvgw::pipeline::Gateway;
 use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
-use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
 use tvgw::sim::plot::{self, PlotRun};
-use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+use tvgw::sim::scenario::{Scenario, ScenarioName};
 use tvgw::sim::trace;
 
 /// Arguments of `tvgw simulate`.
@@ -39,15 +38,9 @@ pub struct Args {
 /// The options of `tvgw simulate` beyond the scenario and the controller.
 #[derive(clap::Args, Debug)]
 pub struct Options {
-    /// [km/h] initial speed (default: the scenario's).
-    #[arg(long)]
-    pub speed_kph: Option<f64>,
-    /// [-] road friction coefficient (default: the scenario's).
-    #[arg(long)]
-    pub mu: Option<f64>,
-    /// [s] simulated time (default: the scenario's).
-    #[arg(long)]
-    pub duration_s: Option<f64>,
+    /// Overrides of the scenario's values and its files.
+    #[command(flatten)]
+    pub scenario: super::scenario::ScenarioArgs,
     /// Configuration TOML (vehicle, controller, plant, ...); default: the embedded SUV.
     #[arg(long, value_name = "FILE")]
     pub vehicle: Option<PathBuf>,
@@ -55,16 +48,6 @@ pub struct Options {
     /// it, the configuration's `[controller]` values.
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
-    /// Steering profile CSV `t_s,steer_wheel_deg` (scenario profile).
-    #[arg(long, value_name = "FILE")]
-    pub steer_profile: Option<PathBuf>,
-    /// Path CSV `x_m,y_m` for the preview driver (scenario path).
-    #[arg(long, value_name = "FILE")]
-    pub path: Option<PathBuf>,
-    /// [s] preview window of the path-following driver (default: dlc 0.7, path 1.5; paper
-    /// Table 5: 1.5).
-    #[arg(long)]
-    pub preview_s: Option<f64>,
     /// Seed of the sensor noise (default: the config's `plant.sensors.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -81,10 +64,6 @@ pub struct Options {
     /// Signal map (default: the embedded dbc/tvgw.map.toml).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
-}
-
-fn read(path: &Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))
 }
 
 /// `name.csv` -> `name-mpc.csv`.
@@ -124,31 +103,8 @@ fn setup(scenario: ScenarioName, args: &Options) -> anyhow::Result<Setup> {
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
-    let net = match &args.dbc {
-        Some(p) => Network::from_file(p)?,
-        None => Network::embedded(),
-    };
-    let map = match &args.map {
-        Some(p) => SignalMap::from_file(p, &net)?,
-        None => SignalMap::embedded(&net)?,
-    };
-    let steer_profile = match &args.steer_profile {
-        Some(p) => Some(SteerProfile::from_csv(&read(p)?, &p.display().to_string())?),
-        None => None,
-    };
-    let path = match &args.path {
-        Some(p) => Some(DrivePath::from_csv(&read(p)?, &p.display().to_string())?),
-        None => None,
-    };
-    let opts = ScenarioOptions {
-        speed_kph: args.speed_kph,
-        mu: args.mu,
-        duration_s: args.duration_s,
-        preview_s: args.preview_s,
-        steer_profile,
-        path,
-    };
-    let scenario = Scenario::build(scenario, &config.vehicle, opts)?;
+    let (net, map) = super::run::load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
+    let scenario = args.scenario.build(scenario, &config.vehicle)?;
     Ok(Setup {
         config,
         net,
