@@ -77,7 +77,8 @@ fn slow_entry_still_reaches_the_last_gate() {
 
 #[test]
 fn passive_car_fails_near_the_limit() {
-    // 70 km/h on mu 0.75: near the fastest pass the course allows (below about 80 km/h).
+    // 70 km/h on mu 0.75: above the fastest pass the course allows (65.5 km/h,
+    // tests/dlc_geometric_bound.rs).
     let s = dlc(Mode::Off, 70.0, 0.75);
     let lanes = s.lanes.unwrap();
     assert!(lanes.reached_end);

@@ -209,9 +209,8 @@ pub struct StudySpec {
 }
 
 impl StudySpec {
-    /// The documented study: 40-120 km/h in 5 km/h steps (the course is geometrically
-    /// passable only below about 80 km/h at mu 0.75 and 65 km/h at mu 0.5, and with the preview
-    /// driver every controller's lane limit lies below 70), mu 0.75 and 0.5, the preview
+    /// The documented study: 40-120 km/h in 5 km/h steps (no pass of the course is possible
+    /// above 65.5 km/h at mu 0.75 and 53.4 km/h at mu 0.5, tests/dlc_geometric_bound.rs), mu 0.75 and 0.5, the preview
     /// driver's best attempt of 0.4-1.0 s in 0.1 s steps but 0.9 (the paper's 1.5 s cuts the course), the
     /// step steer, [`default_grid`].
     pub fn documented() -> StudySpec {
