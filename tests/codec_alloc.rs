@@ -2,31 +2,13 @@
 //! preallocated slice, encode, E2E protect, and the error paths (short frames, bad CRC).
 //! Checked with a counting global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+mod alloc_support;
 
+use alloc_support::{allocations, Counting};
 use tvgw::can::{e2e, Network};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: Counting = Counting::all_threads();
 
 #[test]
 fn decode_encode_and_e2e_do_not_allocate() {
@@ -44,7 +26,7 @@ fn decode_encode_and_e2e_do_not_allocate() {
     }
     let values = vec![1.0f64; 32];
 
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut decoded = 0usize;
     for round in 0..100u8 {
         for (id, ext, data) in &frames {
@@ -68,7 +50,7 @@ fn decode_encode_and_e2e_do_not_allocate() {
             }
         }
     }
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(decoded > 1000);
     assert_eq!(
         after - before,

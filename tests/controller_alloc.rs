@@ -2,44 +2,14 @@
 //! allocator around the system one, read before and after many cycles. Only allocations
 //! of the measuring thread count (the test harness's own threads allocate when they like).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+mod alloc_support;
 
+use alloc_support::{allocations, count_this_thread, Counting};
 use tvgw::control::{Controller, ControllerParams, Inputs, Mode};
 use tvgw::vehicle::VehicleParams;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Whether this thread's allocations are counted (const-initialised: no allocation).
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTED.with(|c| c.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: Counting = Counting::marked_threads();
 
 fn inputs(k: usize) -> Inputs {
     let t = k as f64 * 0.005;
@@ -63,7 +33,7 @@ fn inputs(k: usize) -> Inputs {
 
 #[test]
 fn step_allocates_nothing_after_warm_up_in_every_mode() {
-    COUNTED.with(|c| c.set(true));
+    count_this_thread(true);
     let vp = VehicleParams::default();
     let cp = ControllerParams::default();
     // Mode has no iterator; list every variant (a new one is a compile error below).
@@ -76,7 +46,7 @@ fn step_allocates_nothing_after_warm_up_in_every_mode() {
         for k in 0..10 {
             std::hint::black_box(c.step(&inputs(k)));
         }
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         for k in 10..610 {
             let mut i = inputs(k);
             if k % 150 == 0 {
@@ -86,7 +56,7 @@ fn step_allocates_nothing_after_warm_up_in_every_mode() {
         }
         c.reset();
         std::hint::black_box(c.step(&inputs(0)));
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert_eq!(
             after - before,
             0,
@@ -95,7 +65,7 @@ fn step_allocates_nothing_after_warm_up_in_every_mode() {
         );
         // The counter does count: one boxed value is one allocation.
         let b = std::hint::black_box(Box::new(1u64));
-        assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), after + 1);
+        assert_eq!(allocations(), after + 1);
         drop(b);
         assert!(c.status().nonfinite_inputs >= 4, "{:?}", c.status());
     }

@@ -3,11 +3,10 @@
 //! recovery, a spoofed torque request and FAULT. A counting global allocator is read around
 //! a replay of pre-built frames.
 
+mod alloc_support;
 mod pipeline_support;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
+use alloc_support::{allocations, Counting};
 use pipeline_support::Rig;
 use tvgw::can::map::SignalMap;
 use tvgw::can::{CanFrame, Network};
@@ -16,26 +15,8 @@ use tvgw::control::Mode;
 use tvgw::pipeline::{Gateway, TxFrames};
 use tvgw::safety::State;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: Counting = Counting::all_threads();
 
 enum Event {
     Frame(f64, CanFrame),
@@ -93,7 +74,7 @@ fn no_allocation_per_frame_or_cycle() {
     let mut out = TxFrames::default();
     let mut seen = [false; 4];
 
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for e in &events {
         match e {
             Event::Frame(t, f) => gw.on_frame(*t, f),
@@ -103,7 +84,7 @@ fn no_allocation_per_frame_or_cycle() {
             }
         }
     }
-    let allocated = ALLOCATIONS.load(Ordering::SeqCst) - before;
+    let allocated = allocations() - before;
 
     assert_eq!(allocated, 0, "allocations during {} events", events.len());
     assert!(seen.iter().all(|&s| s), "every state visited: {seen:?}");

@@ -2,10 +2,9 @@
 //! bus frames out and torque frames in. Counts only this thread's allocations, so the test
 //! harness's other threads do not disturb the count.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+mod alloc_support;
 
+use alloc_support::{counted, Counting};
 use tvgw::can::map::SignalMap;
 use tvgw::can::{CanFrame, Network};
 use tvgw::config::Config;
@@ -15,45 +14,8 @@ use tvgw::sim::closed_loop::SimVehicle;
 use tvgw::sim::plant::Plant;
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Whether this thread's allocations are counted (const-initialised: no allocation).
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNTED.with(|c| c.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn counted<R>(f: impl FnOnce() -> R) -> (R, usize) {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    COUNTED.with(|c| c.set(true));
-    let r = f();
-    COUNTED.with(|c| c.set(false));
-    (r, ALLOCATIONS.load(Ordering::SeqCst) - before)
-}
+static GLOBAL: Counting = Counting::marked_threads();
 
 #[test]
 fn plant_step_does_not_allocate() {
