@@ -1,19 +1,9 @@
 //! `tvgw simulate` end to end: the README's command with embedded defaults, the trace and
 //! figure files, the user's steering profile and path, and errors that name what is wrong.
 
-use std::process::Command;
+mod cli_support;
 
-fn tvgw(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
-        .args(args)
-        .output()
-        .expect("run tvgw");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use cli_support::tvgw;
 
 #[test]
 fn dlc_with_no_other_arguments_runs_on_embedded_defaults() {

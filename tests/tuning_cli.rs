@@ -1,19 +1,9 @@
 //! `tvgw sweep` and `--preset` from the command line: a tiny study writes its CSV, table and
 //! figure; `--preset paper` runs the paper's mpc with Table 4.
 
-use std::process::Command;
+mod cli_support;
 
-fn tvgw(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
-        .args(args)
-        .output()
-        .expect("run tvgw");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use cli_support::tvgw;
 
 #[test]
 fn a_small_sweep_writes_csv_table_and_figure() {
