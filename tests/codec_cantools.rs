@@ -30,6 +30,17 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The `.dbc` files in `dir` (relative to the crate root), sorted by name.
+fn dbc_files(dir: &str) -> Vec<PathBuf> {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(root().join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "dbc"))
+        .collect();
+    names.sort();
+    names
+}
+
 /// splitmix64: a small deterministic generator, so failures reproduce.
 struct Rng(u64);
 impl Rng {
@@ -340,12 +351,7 @@ fn fixtures_agree_with_cantools() {
     if !cantools_available() {
         return;
     }
-    let mut names: Vec<PathBuf> = std::fs::read_dir(root().join("tests/fixtures"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "dbc"))
-        .collect();
-    names.sort();
+    let names = dbc_files("tests/fixtures");
     assert!(names.len() >= 4, "{names:?}");
     for (k, p) in names.iter().enumerate() {
         let t = run_dbc(p, 100 + k as u64);
@@ -358,12 +364,7 @@ fn broken_dbcs_are_rejected_by_both() {
     if !cantools_available() {
         return;
     }
-    let mut names: Vec<PathBuf> = std::fs::read_dir(root().join("tests/fixtures/invalid"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "dbc"))
-        .collect();
-    names.sort();
+    let names = dbc_files("tests/fixtures/invalid");
     assert!(names.len() >= 4, "{names:?}");
     for p in &names {
         let file = p.display().to_string();

@@ -2,7 +2,7 @@
 //! lines reported with their line number and skipped.
 
 use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::{Command, Output, Stdio};
 
 use serde_json::Value;
 use tvgw::can::candump::Record;
@@ -12,6 +12,24 @@ fn tvgw() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_tvgw"));
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
     c
+}
+
+/// Run `tvgw ARGS...` with `input` on its stdin, to its end.
+fn tvgw_with_stdin(args: &[&str], input: &str) -> Output {
+    let mut child = tvgw()
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
 }
 
 /// A log with a protected WHEEL_SPEEDS frame, an unknown id, a malformed line, a remote frame.
@@ -80,20 +98,7 @@ fn decode_a_log_file_with_an_explicit_dbc() {
 
 #[test]
 fn decode_stdin_with_the_embedded_dbc() {
-    let mut child = tvgw()
-        .arg("decode")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(log_text().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = tvgw_with_stdin(&["decode"], &log_text());
     check_output(&out.stdout);
     assert!(String::from_utf8_lossy(&out.stderr).contains("line 3"));
 }
@@ -102,20 +107,10 @@ fn decode_stdin_with_the_embedded_dbc() {
 fn decode_with_another_dbc_and_clean_log() {
     // A multiplexed fixture: page 1 carries P1_PRESS and P1_BIG only.
     let log = "(10.000000) can0 401#0A1122334455667F\n(10.001000) can0 400#0900010000000000\n";
-    let mut child = tvgw()
-        .args(["decode", "--dbc", "tests/fixtures/multiplexed.dbc", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(log.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = tvgw_with_stdin(
+        &["decode", "--dbc", "tests/fixtures/multiplexed.dbc", "-"],
+        log,
+    );
     assert!(
         out.status.success(),
         "{}",

@@ -23,8 +23,9 @@ use tvgw::pipeline::Gateway;
 use tvgw::sim::closed_loop::{self, SimVehicle};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 
-fn scenario(cfg: &Config, duration_s: f64) -> Scenario {
-    Scenario::build(
+/// The simulated vehicle driving a step steer of `duration_s` [s]: the same for both runs.
+fn step_steer_vehicle(cfg: &Config, net: &Network, map: &SignalMap, duration_s: f64) -> SimVehicle {
+    let scenario = Scenario::build(
         ScenarioName::StepSteer,
         &cfg.vehicle,
         ScenarioOptions {
@@ -32,7 +33,8 @@ fn scenario(cfg: &Config, duration_s: f64) -> Scenario {
             ..Default::default()
         },
     )
-    .unwrap()
+    .unwrap();
+    SimVehicle::new(&cfg.vehicle, &cfg.plant, scenario, net, map).unwrap()
 }
 
 #[test]
@@ -45,14 +47,7 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
     // Offline: the deterministic closed loop (what `tvgw simulate` runs).
     let mut offline_gw = Gateway::new(&cfg, net.clone(), map.clone(), Mode::Mpc).unwrap();
     let offline = closed_loop::run(
-        SimVehicle::new(
-            &cfg.vehicle,
-            &cfg.plant,
-            scenario(&cfg, duration_s),
-            &net,
-            &map,
-        )
-        .unwrap(),
+        step_steer_vehicle(&cfg, &net, &map, duration_s),
         &mut offline_gw,
     );
 
@@ -84,14 +79,7 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
         })
     };
     let run = vehicle::run(
-        SimVehicle::new(
-            &cfg.vehicle,
-            &cfg.plant,
-            scenario(&cfg, duration_s),
-            &net,
-            &map,
-        )
-        .unwrap(),
+        step_steer_vehicle(&cfg, &net, &map, duration_s),
         &net,
         &map,
         &cfg.vehicle,
