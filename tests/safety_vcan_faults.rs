@@ -76,6 +76,28 @@ fn finish(mut c: Child, what: &str, timeout: Duration) -> (i32, String) {
     (code, err)
 }
 
+/// `tvgw run` recording to `rec_path` and `tvgw sim-ecu` driving the lane change on `iface`
+/// with one `--fault` (`fault`: the spec with its timing), both waited for: the exit code and
+/// stderr of sim-ecu, then of the daemon.
+fn run_with_fault(iface: &str, fault: &str, rec_path: &Path) -> ((i32, String), (i32, String)) {
+    let mut gw = tvgw();
+    gw.args(["run", "--iface", iface, "--json-summary"])
+        .args(["--duration-s", &GATEWAY_S.to_string()])
+        .arg("--record")
+        .arg(rec_path)
+        .env("RUST_LOG", "warn");
+    let gw = spawn(gw, "tvgw run");
+    let mut sim = tvgw();
+    sim.args(["sim-ecu", "--iface", iface, "--scenario", "dlc"])
+        .args(["--duration-s", &SIM_S.to_string()])
+        .args(["--fault", fault])
+        .env("RUST_LOG", "warn");
+    let sim = spawn(sim, "tvgw sim-ecu");
+    let sim_exit = finish(sim, "sim-ecu", Duration::from_secs(30));
+    let gw_exit = finish(gw, "tvgw run", Duration::from_secs(30));
+    (sim_exit, gw_exit)
+}
+
 /// One record line: receive or cycle time [s] and the frame.
 struct Line {
     t: f64,
@@ -91,6 +113,17 @@ fn read_record(p: &Path) -> Vec<Line> {
             f: r.frame,
         })
         .collect()
+}
+
+/// [s] record time of scenario time 0: the vehicle's first frame on the bus.
+fn scenario_start(net: &Network, rec: &[Line]) -> f64 {
+    rec.iter()
+        .find(|l| {
+            net.message_index(l.f.raw_id(), l.f.is_extended())
+                .is_some_and(|i| net.messages[i].sender != "TVGW")
+        })
+        .expect("the vehicle's frames")
+        .t
 }
 
 /// A status frame the daemon sent, with the torque requests of its cycle.
@@ -325,24 +358,8 @@ fn run_case(case: &Case) {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec_path = dir.path().join("record.log");
 
-    let mut gw = tvgw();
-    gw.args(["run", "--iface", &iface, "--json-summary"])
-        .args(["--duration-s", &GATEWAY_S.to_string()])
-        .arg("--record")
-        .arg(&rec_path)
-        .env("RUST_LOG", "warn");
-    let gw = spawn(gw, "tvgw run");
-    let mut sim = tvgw();
-    sim.args(["sim-ecu", "--iface", &iface, "--scenario", "dlc"])
-        .args(["--duration-s", &SIM_S.to_string()])
-        .args([
-            "--fault",
-            &format!("{}@{FAULT_AT_S}+{FAULT_FOR_S}", case.spec),
-        ])
-        .env("RUST_LOG", "warn");
-    let sim = spawn(sim, "tvgw sim-ecu");
-    let (sim_code, sim_err) = finish(sim, "sim-ecu", Duration::from_secs(30));
-    let (gw_code, gw_err) = finish(gw, "tvgw run", Duration::from_secs(30));
+    let fault = format!("{}@{FAULT_AT_S}+{FAULT_FOR_S}", case.spec);
+    let ((sim_code, sim_err), (gw_code, gw_err)) = run_with_fault(&iface, &fault, &rec_path);
     assert_eq!(sim_code, 0, "{}: sim-ecu failed: {sim_err}", case.name);
     assert_eq!(
         gw_code, 0,
@@ -359,15 +376,7 @@ fn run_case(case: &Case) {
     let cycles = sent_cycles(&net, &rec);
     assert_limits(&cycles, case.name);
 
-    // Scenario time 0 is the vehicle's first frame on the bus.
-    let inputs: Vec<&Line> = rec
-        .iter()
-        .filter(|l| {
-            net.message_index(l.f.raw_id(), l.f.is_extended())
-                .is_some_and(|i| net.messages[i].sender != "TVGW")
-        })
-        .collect();
-    let t0 = inputs.first().expect("the vehicle's frames").t;
+    let t0 = scenario_start(&net, &rec);
     let t_nominal = t0 + FAULT_AT_S;
     let t_on = onset(case, &net, &rec, t_nominal);
     // Under emulation the vehicle's scenario time can lag the wall clock (it catches up
@@ -505,24 +514,8 @@ fn flood_of_unrelated_ids() {
     let net = Network::embedded();
     let dir = tempfile::tempdir().expect("tempdir");
     let rec_path = dir.path().join("record.log");
-    let mut gw = tvgw();
-    gw.args(["run", "--iface", &iface, "--json-summary"])
-        .args(["--duration-s", &GATEWAY_S.to_string()])
-        .arg("--record")
-        .arg(&rec_path)
-        .env("RUST_LOG", "warn");
-    let gw = spawn(gw, "tvgw run");
-    let mut sim = tvgw();
-    sim.args(["sim-ecu", "--iface", &iface, "--scenario", "dlc"])
-        .args(["--duration-s", &SIM_S.to_string()])
-        .args([
-            "--fault",
-            &format!("flood:{FLOOD_HZ}@{FAULT_AT_S}+{FAULT_FOR_S}"),
-        ])
-        .env("RUST_LOG", "warn");
-    let sim = spawn(sim, "tvgw sim-ecu");
-    let (sim_code, sim_err) = finish(sim, "sim-ecu", Duration::from_secs(30));
-    let (gw_code, gw_err) = finish(gw, "tvgw run", Duration::from_secs(30));
+    let fault = format!("flood:{FLOOD_HZ}@{FAULT_AT_S}+{FAULT_FOR_S}");
+    let ((sim_code, sim_err), (gw_code, gw_err)) = run_with_fault(&iface, &fault, &rec_path);
     assert_eq!(sim_code, 0, "{sim_err}");
     assert_eq!(gw_code, 0, "{gw_err}");
     let added: u64 = sim_err
@@ -534,14 +527,7 @@ fn flood_of_unrelated_ids() {
     let rec = read_record(&rec_path);
     let cycles = sent_cycles(&net, &rec);
     assert_limits(&cycles, "flood");
-    let t0 = rec
-        .iter()
-        .find(|l| {
-            net.message_index(l.f.raw_id(), false)
-                .is_some_and(|i| net.messages[i].sender != "TVGW")
-        })
-        .expect("inputs")
-        .t;
+    let t0 = scenario_start(&net, &rec);
     let during: Vec<&Sent> = cycles
         .iter()
         .filter(|c| c.t > t0 + FAULT_AT_S && c.t < t0 + FAULT_AT_S + FAULT_FOR_S)

@@ -5,6 +5,7 @@
 mod vcan_support;
 
 use std::os::unix::net::UnixDatagram;
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -44,16 +45,26 @@ fn torque_cycles(log: &[tvgw::can::candump::Record]) -> Vec<[f64; 4]> {
     cycles
 }
 
+/// `tvgw run --json-summary` on `iface`, its stdout and stderr in `dir` (run.out, run.err).
+fn spawn_gateway(iface: &str, dir: &Path) -> Proc {
+    Proc::spawn(
+        "run",
+        dir,
+        Command::new(tvgw()).args(["run", "--iface", iface, "--json-summary"]),
+    )
+}
+
+/// The daemon's `--json-summary`, from run.out in `dir`.
+fn json_summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(std::fs::read_to_string(dir.join("run.out")).unwrap().trim()).unwrap()
+}
+
 #[test]
 fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
     let iface = vcan_iface!("sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly");
     let dir = vcan_support::local_tempdir();
     let (mut cd, cd_path) = candump(&iface, dir.path());
-    let mut gw = Proc::spawn(
-        "run",
-        dir.path(),
-        Command::new(tvgw()).args(["run", "--iface", &iface, "--json-summary"]),
-    );
+    let mut gw = spawn_gateway(&iface, dir.path());
     let mut sim = Proc::spawn(
         "sim-ecu",
         dir.path(),
@@ -104,12 +115,7 @@ fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
     cd.signal(libc::SIGINT);
     cd.wait(Duration::from_secs(10));
 
-    let summary: serde_json::Value = serde_json::from_str(
-        std::fs::read_to_string(dir.path().join("run.out"))
-            .unwrap()
-            .trim(),
-    )
-    .unwrap();
+    let summary = json_summary(dir.path());
     assert_eq!(summary["shutdown_complete"], true, "{summary}");
     let cycles = torque_cycles(&read_log(&cd_path));
     let last = *cycles.last().unwrap();
@@ -209,11 +215,7 @@ fn bus_off_is_reported_and_the_daemon_keeps_cycling() {
     let iface = vcan_iface!("bus_off_is_reported_and_the_daemon_keeps_cycling");
     let dir = vcan_support::local_tempdir();
     let (mut cd, cd_path) = candump(&iface, dir.path());
-    let mut gw = Proc::spawn(
-        "run",
-        dir.path(),
-        Command::new(tvgw()).args(["run", "--iface", &iface, "--json-summary"]),
-    );
+    let mut gw = spawn_gateway(&iface, dir.path());
     std::thread::sleep(Duration::from_millis(1500));
     // What a CAN controller driver sends when it goes bus-off.
     let raw = CanSocket::open(&iface).unwrap();
@@ -228,12 +230,7 @@ fn bus_off_is_reported_and_the_daemon_keeps_cycling() {
     cd.wait(Duration::from_secs(10));
     let err = std::fs::read_to_string(dir.path().join("run.err")).unwrap();
     assert!(err.contains("bus-off"), "bus-off not logged: {err}");
-    let summary: serde_json::Value = serde_json::from_str(
-        std::fs::read_to_string(dir.path().join("run.out"))
-            .unwrap()
-            .trim(),
-    )
-    .unwrap();
+    let summary = json_summary(dir.path());
     assert_eq!(summary["counters"]["bus_off"], 1, "{summary}");
     assert!(
         after > before + 100,

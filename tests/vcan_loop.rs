@@ -236,38 +236,51 @@ fn check_decode(log: &Path, n_frames: usize) {
     assert_eq!(n, n_frames, "one JSON object per frame");
 }
 
+/// Per torque request message (FL, FR, RL, RR): its name and, in order, the time [us] and E2E
+/// counter of each of its frames in `log`. A frame whose CRC does not verify fails the test.
+fn torque_counters(log: &[tvgw::can::candump::Record]) -> Vec<(String, Vec<(u64, u8)>)> {
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    [
+        Output::TorqueRequestFl,
+        Output::TorqueRequestFr,
+        Output::TorqueRequestRl,
+        Output::TorqueRequestRr,
+    ]
+    .into_iter()
+    .map(|o| {
+        let msg = &net.messages[map.output(o).message];
+        let counters = log
+            .iter()
+            .filter(|r| r.frame.raw_id() == msg.id)
+            .map(|r| {
+                let c = e2e::verify(msg, r.frame.data())
+                    .unwrap_or_else(|e| panic!("{} at {}: {e}", msg.name, r.t_us));
+                (r.t_us, c)
+            })
+            .collect();
+        (msg.name.clone(), counters)
+    })
+    .collect()
+}
+
 /// Every torque request frame on the bus has a valid CRC and a counter that advances by one;
 /// a larger step is a frame lost on the way to the listener (counted; none allowed on a
 /// native host, at most 0.5 % under emulation, where the VM's softirq can fall behind), a
 /// repeated or backward counter fails. Returns (frames checked, frames lost).
 fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> (usize, usize) {
-    let net = Network::embedded();
-    let map = SignalMap::embedded(&net).unwrap();
     let (mut checked, mut lost) = (0, 0);
-    for o in [
-        Output::TorqueRequestFl,
-        Output::TorqueRequestFr,
-        Output::TorqueRequestRl,
-        Output::TorqueRequestRr,
-    ] {
-        let msg = &net.messages[map.output(o).message];
-        let mut last: Option<u8> = None;
-        for r in log.iter().filter(|r| r.frame.raw_id() == msg.id) {
-            let c = e2e::verify(msg, r.frame.data())
-                .unwrap_or_else(|e| panic!("{} at {}: {e}", msg.name, r.t_us));
-            if let Some(l) = last {
-                let step = (c + 16 - l) % 16;
-                assert!(
-                    (1..=8).contains(&step),
-                    "{} counter {l} -> {c} at {}: repeated or backwards",
-                    msg.name,
-                    r.t_us
-                );
-                lost += usize::from(step - 1);
-            }
-            last = Some(c);
-            checked += 1;
+    for (name, counters) in torque_counters(log) {
+        for w in counters.windows(2) {
+            let ((_, l), (t_us, c)) = (w[0], w[1]);
+            let step = (c + 16 - l) % 16;
+            assert!(
+                (1..=8).contains(&step),
+                "{name} counter {l} -> {c} at {t_us}: repeated or backwards"
+            );
+            lost += usize::from(step - 1);
         }
+        checked += counters.len();
     }
     let allowed = if emulated() { checked / 200 } else { 0 };
     assert!(
@@ -279,28 +292,10 @@ fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> (usize, usize) {
 
 /// The daemon's own record: every torque frame it sent advances its counter by exactly one.
 fn check_record_counters(record: &Path) {
-    let net = Network::embedded();
-    let map = SignalMap::embedded(&net).unwrap();
-    let log = read_log(record);
-    for o in [
-        Output::TorqueRequestFl,
-        Output::TorqueRequestFr,
-        Output::TorqueRequestRl,
-        Output::TorqueRequestRr,
-    ] {
-        let msg = &net.messages[map.output(o).message];
-        let mut last: Option<u8> = None;
-        for r in log.iter().filter(|r| r.frame.raw_id() == msg.id) {
-            let c = e2e::verify(msg, r.frame.data()).unwrap();
-            if let Some(l) = last {
-                assert_eq!(
-                    c,
-                    e2e::counter_next(l),
-                    "{} counter in the record",
-                    msg.name
-                );
-            }
-            last = Some(c);
+    for (name, counters) in torque_counters(&read_log(record)) {
+        for w in counters.windows(2) {
+            let ((_, l), (_, c)) = (w[0], w[1]);
+            assert_eq!(c, e2e::counter_next(l), "{name} counter in the record");
         }
     }
 }
