@@ -3,8 +3,10 @@
 //! steering-wheel angle). SVG or PNG by the file's extension; several runs overlay in one
 //! figure, as the paper compares its controllers.
 
+use std::ops::Range;
 use std::path::Path as FsPath;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -84,6 +86,70 @@ fn range(runs: &[PlotRun], f: impl Fn(&TraceRow) -> f64, extra: &[f64]) -> (f64,
     (lo - pad, hi + pad)
 }
 
+/// The chart of one panel, on f64 axes.
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A panel with the figure's common frame (caption, margins, axis labels, light mesh), so
+/// that all four look alike.
+fn panel<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    x_desc: &str,
+    y_desc: &str,
+    x: Range<f64>,
+    y: Range<f64>,
+) -> Result<Chart<'a, DB>, PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x, y)
+        .map_err(be)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(be)?;
+    Ok(chart)
+}
+
+/// One line per run in its controller's colour, drawn last so it lies over the reference
+/// lines, then the legend.
+fn draw_runs<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    runs: &[PlotRun],
+    point: impl Fn(&TraceRow) -> (f64, f64),
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    for (k, run) in runs.iter().enumerate() {
+        let c = color_of(run.label, k);
+        chart
+            .draw_series(LineSeries::new(
+                every(run.rows).map(&point),
+                c.stroke_width(2),
+            ))
+            .map_err(be)?
+            .label(run.label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()
+        .map_err(be)?;
+    Ok(())
+}
+
 fn time_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     caption: &str,
@@ -108,20 +174,7 @@ where
         extra.push(hi);
     }
     let (lo, hi) = range(runs, f, &extra);
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 16))
-        .margin(8)
-        .x_label_area_size(32)
-        .y_label_area_size(56)
-        .build_cartesian_2d(0.0..t_max, lo..hi)
-        .map_err(be)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(y_desc)
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(be)?;
+    let mut chart = panel(area, caption, "t [s]", y_desc, 0.0..t_max, lo..hi)?;
     if let Some(l) = limit_line {
         chart
             .draw_series(DashedLineSeries::new(
@@ -144,25 +197,7 @@ where
             .label("reference")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
     }
-    for (k, run) in runs.iter().enumerate() {
-        let c = color_of(run.label, k);
-        chart
-            .draw_series(LineSeries::new(
-                every(run.rows).map(|r| (r.t_s, f(r))),
-                c.stroke_width(2),
-            ))
-            .map_err(be)?
-            .label(run.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()
-        .map_err(be)?;
-    Ok(())
+    draw_runs(&mut chart, runs, |r| (r.t_s, f(r)))
 }
 
 fn path_panel<DB: DrawingBackend>(
@@ -190,20 +225,14 @@ where
     }
     let (x_lo, x_hi2) = range(runs, |r| r.truth.x_m, &[0.0, x_hi]);
     let (y_lo, y_hi) = range(runs, |r| r.truth.y_m, &extra_y);
-    let mut chart = ChartBuilder::on(area)
-        .caption("Path of the CG", ("sans-serif", 16))
-        .margin(8)
-        .x_label_area_size(32)
-        .y_label_area_size(56)
-        .build_cartesian_2d(x_lo..x_hi2, y_lo..y_hi)
-        .map_err(be)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(be)?;
+    let mut chart = panel(
+        area,
+        "Path of the CG",
+        "x [m]",
+        "y [m]",
+        x_lo..x_hi2,
+        y_lo..y_hi,
+    )?;
     if let Some(p) = path {
         chart
             .draw_series(DashedLineSeries::new(
@@ -237,25 +266,7 @@ where
             .label("cones (ISO 3888-2)")
             .legend(move |(x, y)| Circle::new((x + 10, y), 3, cone.filled()));
     }
-    for (k, run) in runs.iter().enumerate() {
-        let c = color_of(run.label, k);
-        chart
-            .draw_series(LineSeries::new(
-                every(run.rows).map(|r| (r.truth.x_m, r.truth.y_m)),
-                c.stroke_width(2),
-            ))
-            .map_err(be)?
-            .label(run.label)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()
-        .map_err(be)?;
-    Ok(())
+    draw_runs(&mut chart, runs, |r| (r.truth.x_m, r.truth.y_m))
 }
 
 fn draw_on<DB: DrawingBackend>(
