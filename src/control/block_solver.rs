@@ -171,15 +171,8 @@ impl<const B: usize> BlockTridiagonal<B> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::test_fixtures::lcg;
     use nalgebra::{Matrix4, Vector4};
-
-    /// A deterministic pseudo-random generator (no dependency needed for a test).
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*state >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-    }
 
     #[test]
     fn matches_dense_on_random_spd_systems() {

@@ -302,31 +302,7 @@ impl CoupledMpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::block_solver::BlockTridiagonal;
-    use crate::control::mpc::solve_df1;
-    use crate::control::prediction::predict;
-    use crate::vehicle::VehicleParams;
-
-    fn cornering() -> (Geometry, Estimate, Targets) {
-        let g = Geometry::new(&VehicleParams::default());
-        let est = Estimate {
-            u_mps: 25.0,
-            v_mps: -0.4,
-            yaw_rate_radps: 0.22,
-            delta_rad: 0.045,
-            fz_n: [4000.0, 7000.0, 3800.0, 6500.0],
-            fx_n: [150.0, 60.0, 140.0, 70.0],
-            fy_n: [3300.0, 5900.0, 3100.0, 5600.0],
-            mu: 0.75,
-            ..Default::default()
-        };
-        let t = Targets {
-            fx: 400.0,
-            fy: 17_900.0,
-            yaw_rate_ref: 0.3,
-        };
-        (g, est, t)
-    }
+    use crate::control::test_fixtures::{cornering, solve_eq19};
 
     fn solve_coupled(p: &ControllerParams, df0: &Vector4<f64>) -> (CoupledMpc, Vector4<f64>) {
         let (g, est, t) = cornering();
@@ -360,20 +336,8 @@ mod tests {
         };
         let df0 = Vector4::zeros();
         let (mpc, df) = solve_coupled(&p, &df0);
-        let (g, est, t) = cornering();
-        let w = Weights::new(p.error_weight, p.effort_weight);
-        let mut pred = Prediction::default();
-        predict(&g, &p, &est, &t, &mut pred);
-        let mut sys = BlockTridiagonal::default();
-        let eq19 = solve_df1(
-            &mut sys,
-            &g.af(est.delta_rad),
-            &w,
-            p.smoothness_weight,
-            &pred,
-            &df0,
-        )
-        .unwrap();
+        let (sys, pred, eq19) = solve_eq19(&p, &df0);
+        let eq19 = eq19.unwrap();
         assert!(
             (df - eq19).abs().max() < 1e-9 * eq19.abs().max(),
             "{df} vs {eq19}"

@@ -40,6 +40,8 @@ pub mod params;
 pub mod prediction;
 pub mod reference;
 pub mod riccati;
+#[cfg(test)]
+pub(crate) mod test_fixtures;
 
 pub use controller::{Controller, ControllerStatus};
 pub use estimator::Estimate;

@@ -70,37 +70,14 @@ pub fn solve_df1(
 mod tests {
     use super::*;
     use crate::control::allocation::nonpredictive_df;
-    use crate::control::estimator::Estimate;
     use crate::control::model::Geometry;
     use crate::control::params::ControllerParams;
-    use crate::control::prediction::{predict, Targets};
+    use crate::control::test_fixtures::{cornering, solve_eq19};
     use crate::vehicle::VehicleParams;
-
-    fn cornering() -> (Geometry, Estimate, Targets) {
-        let g = Geometry::new(&VehicleParams::default());
-        let est = Estimate {
-            u_mps: 25.0,
-            v_mps: -0.3,
-            yaw_rate_radps: 0.25,
-            yaw_accel_radps2: 0.2,
-            delta_rad: 0.04,
-            fz_n: [4200.0, 6800.0, 3900.0, 6300.0],
-            fx_n: [120.0, 80.0, 110.0, 90.0],
-            fy_n: [3600.0, 5800.0, 3300.0, 5400.0],
-            mu: 0.75,
-            ..Default::default()
-        };
-        let t = Targets {
-            fx: 400.0,
-            fy: 18_000.0,
-            yaw_rate_ref: 0.3,
-        };
-        (g, est, t)
-    }
 
     #[test]
     fn horizon_one_without_smoothing_is_eq8() {
-        let (g, est, t) = cornering();
+        let (g, est, _) = cornering();
         let p = ControllerParams {
             horizon: 1,
             smoothness_weight: 0.0,
@@ -109,10 +86,8 @@ mod tests {
         };
         let w = Weights::new(p.error_weight, p.effort_weight);
         let af = g.af(est.delta_rad);
-        let mut pred = Prediction::default();
-        predict(&g, &p, &est, &t, &mut pred);
-        let mut sys = BlockTridiagonal::default();
-        let df = solve_df1(&mut sys, &af, &w, 0.0, &pred, &Vector4::zeros()).unwrap();
+        let (_, pred, df) = solve_eq19(&p, &Vector4::zeros());
+        let df = df.unwrap();
         let np = nonpredictive_df(&af, &w, &pred.wf[0], &pred.e[0], &pred.f[0]).unwrap();
         assert!(
             (df - np).abs().max() < 1e-9 * np.abs().max(),
@@ -122,19 +97,14 @@ mod tests {
 
     #[test]
     fn real_instance_matches_a_dense_solve() {
-        let (g, est, t) = cornering();
         for gamma in [0.006, 100.0] {
             let p = ControllerParams {
                 penalty_gain: gamma,
                 ..Default::default()
             };
-            let w = Weights::new(p.error_weight, p.effort_weight);
-            let af = g.af(est.delta_rad);
-            let mut pred = Prediction::default();
-            predict(&g, &p, &est, &t, &mut pred);
-            let mut sys = BlockTridiagonal::default();
             let df0 = Vector4::new(5.0, -3.0, 4.0, -2.0);
-            assert!(solve_df1(&mut sys, &af, &w, p.smoothness_weight, &pred, &df0).is_some());
+            let (sys, pred, df) = solve_eq19(&p, &df0);
+            assert!(df.is_some());
             let (a, b) = sys.to_dense();
             let x = a.cholesky().unwrap().solve(&b);
             let mut err = 0.0f64;

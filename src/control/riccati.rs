@@ -209,13 +209,7 @@ impl<const NX: usize, const NU: usize> Lq<NX, NU> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*state >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-    }
+    use crate::control::test_fixtures::lcg;
 
     #[test]
     fn matches_the_dense_condensed_solve() {
