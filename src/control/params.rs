@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Mode;
-use crate::vehicle::{require_positive, ParamError};
+use crate::vehicle::{require_non_negative, require_positive, ParamError};
 
 /// Largest prediction horizon N the fixed-size MPC storage holds (Eq 10 sums k = 1..N).
 pub const MAX_HORIZON: usize = 32;
@@ -192,18 +192,6 @@ impl ControllerParams {
             coupled_smoothness_weight: 80.0,
             ..Self::default()
         }
-    }
-}
-
-fn require_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(ParamError {
-            field: field.to_string(),
-            value,
-            reason: "must be a finite number, zero or greater",
-        })
     }
 }
 

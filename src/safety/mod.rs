@@ -24,7 +24,7 @@ pub mod state;
 
 use serde::{Deserialize, Serialize};
 
-use crate::vehicle::{require_positive, ParamError};
+use crate::vehicle::{require_non_negative, require_positive, ParamError};
 
 pub use guard::{Guard, GuardLimits, TxWhitelist};
 pub use plausibility::{Findings, PlausibilityLimits};
@@ -197,13 +197,7 @@ impl SafetyParams {
             ("safety.lr_diff_per_mps", self.lr_diff_per_mps),
         ];
         for (field, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ParamError {
-                    field: field.into(),
-                    value,
-                    reason: "must be a finite number, zero or greater",
-                });
-            }
+            require_non_negative(field, value)?;
         }
         if self.stale_after_periods < 1.0 {
             return Err(ParamError {

@@ -38,7 +38,7 @@ pub mod faults;
 
 use serde::{Deserialize, Serialize};
 
-use crate::vehicle::{require_positive, ParamError};
+use crate::vehicle::{require_non_negative, require_positive, ParamError};
 
 /// Plant-only parameters (the `[plant]` section): tires, resistances, integration, sensors.
 /// The controller never sees these; what it must know about the vehicle is in `[vehicle]`.
@@ -167,18 +167,6 @@ pub enum SimError {
         /// What was wrong.
         reason: String,
     },
-}
-
-fn require_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(ParamError {
-            field: field.to_string(),
-            value,
-            reason: "must be a finite number, zero or greater",
-        })
-    }
 }
 
 fn require_finite(field: &str, value: f64) -> Result<(), ParamError> {

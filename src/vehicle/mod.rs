@@ -100,6 +100,19 @@ pub fn require_positive(field: &str, value: f64) -> Result<(), ParamError> {
     }
 }
 
+/// Check `value` is finite and zero or greater; `field` names it in the error.
+pub fn require_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError {
+            field: field.to_string(),
+            value,
+            reason: "must be a finite number, zero or greater",
+        })
+    }
+}
+
 impl VehicleParams {
     /// [m] CG to rear axle, Lr = L - Lf.
     pub fn cg_to_rear_m(&self) -> f64 {
