@@ -14,7 +14,7 @@ use tvgw::config::Config;
 use tvgw::control::{Mode, Preset};
 use tvgw::pipeline::Gateway;
 use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
-use tvgw::sim::plot::{self, PlotRun};
+use tvgw::sim::plot::{self, FigureFormat, PlotRun};
 use tvgw::sim::scenario::{Scenario, ScenarioName};
 use tvgw::sim::trace;
 
@@ -130,16 +130,7 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A figure format we cannot write is an error before minutes of simulation, not after.
     if let Some(p) = &args.opts.plot {
-        let ext = p
-            .extension()
-            .map(|e| e.to_string_lossy().to_ascii_lowercase())
-            .unwrap_or_default();
-        if ext != "svg" && ext != "png" {
-            anyhow::bail!(
-                "{}: unknown figure format `{ext}` (use .svg or .png)",
-                p.display()
-            );
-        }
+        FigureFormat::of(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     let s = setup(args.scenario, &args.opts)?;
     let modes: Vec<Mode> = if args.compare {

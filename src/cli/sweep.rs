@@ -13,6 +13,7 @@ use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
 use tvgw::control::{ControllerParams, Mode};
+use tvgw::sim::plot::FigureFormat;
 use tvgw::sim::study::{self, Candidate, Maneuver, RunRow, StudySpec, Weights};
 
 /// Arguments of `tvgw sweep`.
@@ -106,23 +107,9 @@ fn spec_of(args: &Args) -> anyhow::Result<StudySpec> {
     Ok(spec)
 }
 
-fn check_ext(p: &Path) -> anyhow::Result<()> {
-    let ext = p
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    if ext != "svg" && ext != "png" {
-        anyhow::bail!(
-            "{}: unknown figure format `{ext}` (use .svg or .png)",
-            p.display()
-        );
-    }
-    Ok(())
-}
-
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(p) = &args.plot {
-        check_ext(p)?;
+        FigureFormat::of(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     let spec = spec_of(&args)?;
     let config = Config::load(args.config.as_deref())?;
@@ -183,11 +170,8 @@ const BETA_CLIP_DEG: f64 = 20.0;
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
 fn draw(path: &Path, spec: &StudySpec, rows: &[RunRow], best: &[usize]) -> DrawResult {
-    let is_png = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
     let size = (1200, 420 * spec.mus.len() as u32);
-    if is_png {
+    if FigureFormat::of(path)? == FigureFormat::Png {
         let root = BitMapBackend::new(path, size).into_drawing_area();
         draw_on(&root, spec, rows, best)?;
         root.present()?;

@@ -28,6 +28,31 @@ pub enum PlotError {
     Backend(String),
 }
 
+/// A figure file's format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FigureFormat {
+    /// `.svg`
+    Svg,
+    /// `.png`
+    Png,
+}
+
+impl FigureFormat {
+    /// The format `file`'s extension names (any case); callers check it before a long run
+    /// so that a bad name fails at once, not after the work.
+    pub fn of(file: &FsPath) -> Result<Self, PlotError> {
+        let ext = file
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        match ext.as_str() {
+            "svg" => Ok(Self::Svg),
+            "png" => Ok(Self::Png),
+            other => Err(PlotError::Format(other.to_string())),
+        }
+    }
+}
+
 /// One run to draw.
 #[derive(Clone, Copy, Debug)]
 pub struct PlotRun<'a> {
@@ -338,26 +363,21 @@ pub fn draw(
     if runs.iter().all(|r| r.rows.is_empty()) {
         return Err(PlotError::Empty);
     }
-    let ext = file
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
     let size = (1200, 900);
-    match ext.as_str() {
-        "svg" => draw_on(
+    match FigureFormat::of(file)? {
+        FigureFormat::Svg => draw_on(
             SVGBackend::new(file, size).into_drawing_area(),
             title,
             runs,
             course,
             path,
         ),
-        "png" => draw_on(
+        FigureFormat::Png => draw_on(
             BitMapBackend::new(file, size).into_drawing_area(),
             title,
             runs,
             course,
             path,
         ),
-        other => Err(PlotError::Format(other.to_string())),
     }
 }
