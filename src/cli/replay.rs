@@ -38,7 +38,7 @@ use tvgw::gateway::record::{write_line, STOP_MARKER_IFACE};
 use tvgw::gateway::stats::{Histogram, Percentiles};
 use tvgw::pipeline::{Gateway, TxFrames};
 
-use super::run::{load_config, load_network_and_map};
+use super::run::{load_config, NetworkArgs};
 
 /// When the replay runs its cycles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -56,12 +56,9 @@ pub enum Schedule {
 pub struct Args {
     /// The candump -L log (e.g. from `tvgw run --record` or `candump -L`).
     pub log: PathBuf,
-    /// DBC file (default: the embedded network).
-    #[arg(long)]
-    pub dbc: Option<PathBuf>,
-    /// Signal map TOML (default: the embedded map).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    /// The DBC and the signal map.
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Configuration TOML (default: the embedded SUV and controller).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -250,7 +247,7 @@ struct Comparison {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = load_config(args.config.as_deref())?;
-    let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
+    let (net, map) = args.network.load()?;
     let own = own_ids(&net, &map);
     let decoder = TorqueDecoder::new(&net, &map);
     let mut gw = Gateway::new(&config, net.clone(), map, args.controller)?;

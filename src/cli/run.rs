@@ -32,12 +32,9 @@ pub struct Args {
     /// CAN interface (e.g. can0, vcan0).
     #[arg(long)]
     pub iface: String,
-    /// DBC file (default: the embedded network).
-    #[arg(long)]
-    pub dbc: Option<PathBuf>,
-    /// Signal map TOML (default: the embedded map).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    /// The DBC and the signal map.
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Configuration TOML (default: the embedded SUV and controller).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -79,6 +76,25 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
     Ok(Config::load(path)?)
 }
 
+/// `--dbc` and `--map` of the commands that talk to the bus: declared once so that they
+/// read and load alike.
+#[derive(clap::Args, Debug)]
+pub struct NetworkArgs {
+    /// DBC file (default: the embedded network).
+    #[arg(long)]
+    pub dbc: Option<PathBuf>,
+    /// Signal map TOML (default: the embedded map).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+}
+
+impl NetworkArgs {
+    /// The network and the map these options name.
+    pub fn load(&self) -> anyhow::Result<(Network, SignalMap)> {
+        load_network_and_map(self.dbc.as_deref(), self.map.as_deref())
+    }
+}
+
 /// The network and the map, from files or embedded.
 pub fn load_network_and_map(
     dbc: Option<&Path>,
@@ -104,7 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mode = args
         .controller
         .unwrap_or(args.preset.unwrap_or_default().mode());
-    let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
+    let (net, map) = args.network.load()?;
     let gateway = Gateway::new(&config, net, map, mode)?;
     let mut params = config.gateway.clone();
     // The period is the torque messages' cycle time in the DBC; [gateway] period_us must

@@ -20,7 +20,7 @@ use tvgw::sim::scenario::ScenarioName;
 use tvgw::sim::trace::write_trace;
 use tvgw::sim::SensorNoise;
 
-use super::run::{load_config, load_network_and_map};
+use super::run::{load_config, NetworkArgs};
 
 /// Arguments of `tvgw sim-ecu`.
 #[derive(clap::Args, Debug)]
@@ -37,12 +37,9 @@ pub struct Args {
     /// Configuration TOML (vehicle, plant); default: the embedded SUV.
     #[arg(long, alias = "vehicle")]
     pub config: Option<PathBuf>,
-    /// DBC file (default: the embedded network).
-    #[arg(long)]
-    pub dbc: Option<PathBuf>,
-    /// Signal map TOML (default: the embedded map).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    /// The DBC and the signal map.
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Write the trace CSV here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -75,7 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
-    let (net, map) = load_network_and_map(args.dbc.as_deref(), args.map.as_deref())?;
+    let (net, map) = args.network.load()?;
     let scenario = args.scenario_args.build(args.scenario, &config.vehicle)?;
     anyhow::ensure!(
         args.wait_s.is_finite() && args.wait_s >= 0.0,
