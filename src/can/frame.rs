@@ -39,7 +39,16 @@ impl Default for CanFrame {
     }
 }
 
-fn make_id(id: u32, extended: bool) -> Option<Id> {
+/// The numeric identifier of an `Id`, without format flags.
+pub fn raw_id(id: Id) -> u32 {
+    match id {
+        Id::Standard(s) => u32::from(s.as_raw()),
+        Id::Extended(e) => e.as_raw(),
+    }
+}
+
+/// An `Id` from its number and format; `None` when the number does not fit the format.
+pub fn make_id(id: u32, extended: bool) -> Option<Id> {
     if extended {
         ExtendedId::new(id).map(Id::Extended)
     } else {
@@ -95,10 +104,7 @@ impl CanFrame {
 
     /// Identifier without flags (for error frames: the error class bits).
     pub fn raw_id(&self) -> u32 {
-        match self.id {
-            Id::Standard(s) => u32::from(s.as_raw()),
-            Id::Extended(e) => e.as_raw(),
-        }
+        raw_id(self.id)
     }
 
     /// 29-bit identifier.

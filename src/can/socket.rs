@@ -18,8 +18,10 @@ use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, SystemTime};
 
-use embedded_can::{ExtendedId, Frame as _, Id, StandardId};
+use embedded_can::Frame as _;
 use socketcan::{CanFilter, CanSocket, Socket, SocketOptions};
+
+pub use super::frame::{make_id, raw_id};
 
 /// `CAN_EFF_FLAG`: the ID word carries a 29-bit extended identifier.
 const EFF_FLAG: u32 = 0x8000_0000;
@@ -338,26 +340,6 @@ impl CanBus {
                 })
             }
         }
-    }
-}
-
-/// The numeric identifier of an `Id`, without format flags.
-pub fn raw_id(id: Id) -> u32 {
-    match id {
-        Id::Standard(s) => u32::from(s.as_raw()),
-        Id::Extended(e) => e.as_raw(),
-    }
-}
-
-/// An `Id` from its number and format; `None` when the number does not fit the format.
-pub fn make_id(id: u32, extended: bool) -> Option<Id> {
-    if extended {
-        ExtendedId::new(id).map(Id::Extended)
-    } else {
-        u16::try_from(id)
-            .ok()
-            .and_then(StandardId::new)
-            .map(Id::Standard)
     }
 }
 
