@@ -116,6 +116,40 @@ macro_rules! logical {
     };
 }
 
+/// The sensors the inputs come from, as bits: the gateway distrusts, and the simulated
+/// vehicle reads, a sensor's inputs together.
+pub mod sensor_group {
+    /// Wheel-speed sensors.
+    pub const WHEEL_SPEEDS: u32 = 1 << 0;
+    /// Steering-angle sensor.
+    pub const STEERING: u32 = 1 << 1;
+    /// Yaw-rate and acceleration sensors.
+    pub const IMU: u32 = 1 << 2;
+    /// The driver's pedals.
+    pub const DRIVER: u32 = 1 << 3;
+    /// The inverters' torque, speed and fault reports.
+    pub const MOTORS: u32 = 1 << 4;
+    /// The friction estimator.
+    pub const FRICTION: u32 = 1 << 5;
+}
+
+impl Input {
+    /// The [`sensor_group`] bit of the sensor this input comes from.
+    pub fn sensor_group(self) -> u32 {
+        use Input::*;
+        match self {
+            WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => sensor_group::WHEEL_SPEEDS,
+            SteerWheelAngle | SteerWheelRate => sensor_group::STEERING,
+            YawRate | LatAccel | LongAccel => sensor_group::IMU,
+            DriverTorque | BrakePressed => sensor_group::DRIVER,
+            MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr | MotorSpeedFl
+            | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr | MotorFaultFl | MotorFaultFr
+            | MotorFaultRl | MotorFaultRr => sensor_group::MOTORS,
+            FrictionCoeff | FrictionValid => sensor_group::FRICTION,
+        }
+    }
+}
+
 logical! {
     /// A logical input of the controller. SI units after scaling, ISO 8855 signs.
     Input {

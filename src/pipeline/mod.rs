@@ -116,28 +116,9 @@ pub enum PipelineError {
 
 /// Signal groups of the inputs, as bits: which messages carry what.
 mod input_group {
-    pub const WHEEL_SPEEDS: u32 = 1 << 0;
-    pub const STEERING: u32 = 1 << 1;
-    pub const IMU: u32 = 1 << 2;
-    pub const DRIVER: u32 = 1 << 3;
-    pub const MOTORS: u32 = 1 << 4;
-    pub const FRICTION: u32 = 1 << 5;
+    pub use crate::can::map::sensor_group::*;
     /// Groups without which yaw control is off.
     pub const NEEDED: u32 = WHEEL_SPEEDS | STEERING | IMU | DRIVER | MOTORS;
-}
-
-fn input_group_of(i: Input) -> u32 {
-    use Input::*;
-    match i {
-        WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => input_group::WHEEL_SPEEDS,
-        SteerWheelAngle | SteerWheelRate => input_group::STEERING,
-        YawRate | LatAccel | LongAccel => input_group::IMU,
-        DriverTorque | BrakePressed => input_group::DRIVER,
-        MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr | MotorSpeedFl
-        | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr | MotorFaultFl | MotorFaultFr
-        | MotorFaultRl | MotorFaultRr => input_group::MOTORS,
-        FrictionCoeff | FrictionValid => input_group::FRICTION,
-    }
 }
 
 /// Input groups distrusted by plausibility findings (`plausibility::group` bits).
@@ -327,7 +308,7 @@ impl Gateway {
                     slots.len() - 1
                 }
             };
-            slots[slot].groups |= input_group_of(i);
+            slots[slot].groups |= i.sensor_group();
             sources[i.index()] = Some(InputSource {
                 slot,
                 value: slots[slot].offset + signal,

@@ -13,7 +13,7 @@
 //!
 //! No I/O, no clock: time comes in as an argument. Allocation-free after construction.
 
-use super::sensors::{group, Readings};
+use super::sensors::Readings;
 use crate::can::map::{Input, Output, SignalMap};
 use crate::can::{e2e, CanFrame, Network};
 
@@ -39,7 +39,7 @@ struct TxSlot {
     period_s: f64,
     next_s: f64,
     counter: u8,
-    /// Sensor groups ([`group`] bits) this message needs.
+    /// Sensor groups ([`sensors::group`](super::sensors::group) bits) this message needs.
     groups: u32,
     /// (signal index, logical input, scale) for each signal this message carries.
     signals: Vec<(usize, Input, f64)>,
@@ -114,20 +114,6 @@ fn input_value(r: &Readings, i: Input) -> f64 {
     }
 }
 
-fn group_of(i: Input) -> u32 {
-    use Input::*;
-    match i {
-        WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => group::WHEELS,
-        SteerWheelAngle | SteerWheelRate => group::STEERING,
-        YawRate | LatAccel | LongAccel => group::IMU,
-        DriverTorque | BrakePressed => group::DRIVER,
-        MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr | MotorSpeedFl
-        | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr | MotorFaultFl | MotorFaultFr
-        | MotorFaultRl | MotorFaultRr => group::MOTORS,
-        FrictionCoeff | FrictionValid => group::FRICTION,
-    }
-}
-
 fn period_s(net: &Network, message: usize) -> f64 {
     net.messages[message]
         .cycle_time_ms
@@ -165,7 +151,7 @@ impl SensorBus {
                 }
             };
             slot.signals.push((b.signal, input, b.scale));
-            slot.groups |= group_of(input);
+            slot.groups |= input.sensor_group();
         }
         // Stagger the schedules: message k starts k ms late (modulo its period).
         tx.sort_by_key(|s| net.messages[s.message].id);
@@ -220,7 +206,8 @@ impl SensorBus {
         self.due(now_s) != 0
     }
 
-    /// The sensor groups ([`group`] bits) the frames due at `now_s` need; 0: none due.
+    /// The sensor groups ([`sensors::group`](super::sensors::group) bits) the frames due at
+    /// `now_s` need; 0: none due.
     pub fn due(&self, now_s: f64) -> u32 {
         self.tx
             .iter()

@@ -5,20 +5,10 @@ use super::noise::Noise;
 use super::plant::Truth;
 use super::SensorNoise;
 
-/// Which sensors to read, as bits (a message due on the bus needs only its own).
+/// Which sensors to read, as bits (a message due on the bus needs only its own): the bits
+/// of `Input::sensor_group`, so a message needs the sensors of the inputs it carries.
 pub mod group {
-    /// Wheel-speed sensors.
-    pub const WHEELS: u32 = 1 << 0;
-    /// Steering-angle sensor.
-    pub const STEERING: u32 = 1 << 1;
-    /// Yaw-rate and acceleration sensors.
-    pub const IMU: u32 = 1 << 2;
-    /// The driver's pedals.
-    pub const DRIVER: u32 = 1 << 3;
-    /// The inverters' torque and speed.
-    pub const MOTORS: u32 = 1 << 4;
-    /// The friction estimator.
-    pub const FRICTION: u32 = 1 << 5;
+    pub use crate::can::map::sensor_group::*;
     /// Every sensor.
     pub const ALL: u32 = (1 << 6) - 1;
 }
@@ -125,7 +115,7 @@ impl Sensors {
             out.mu = mu;
             out.mu_valid = true;
         }
-        if need & group::WHEELS != 0 {
+        if need & group::WHEEL_SPEEDS != 0 {
             for i in 0..4 {
                 out.wheel_speed_radps[i] =
                     rng.sample(truth.wheel_speed_radps[i], n.wheel_speed_noise_radps);
