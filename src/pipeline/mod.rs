@@ -33,47 +33,30 @@
 //! [`Gateway::subscriptions`], which include our transmit identifiers.
 
 mod counters;
+mod rx;
+mod tx;
 
 pub use counters::{Counters, MessageCounters};
+pub use tx::TxFrames;
+
+use rx::{InputSource, RxSlot};
+use tx::TxSlot;
 
 use crate::can::e2e;
 use crate::can::map::{Binding, Input, Output, SignalMap};
 use crate::can::status;
-use crate::can::{CanFrame, Network};
+use crate::can::Network;
 use crate::config::Config;
 use crate::control::{Controller, Inputs, Mode, Outputs};
 use crate::safety::guard::{violation, Guard, TxWhitelist};
 use crate::safety::plausibility::{self, group, PlausibilityLimits};
-use crate::safety::rx::{CounterVerdict, FrameCheck, RxCheck, RxExpect, RxLimits, RxReject};
+use crate::safety::rx::{RxCheck, RxExpect, RxLimits};
 use crate::safety::state::{State, Supervisor, SupervisorInput};
 use crate::safety::SafetyParams;
 use crate::vehicle::ParamError;
 
 /// The largest number of frames one cycle sends.
 pub const MAX_TX_FRAMES: usize = 5;
-
-/// Frames one cycle sends, in order (torque requests first, then the status).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct TxFrames {
-    /// The frames; only `frames[..len]` are valid.
-    pub frames: [CanFrame; MAX_TX_FRAMES],
-    /// Number of valid frames.
-    pub len: usize,
-}
-
-impl TxFrames {
-    /// The valid frames.
-    pub fn as_slice(&self) -> &[CanFrame] {
-        &self.frames[..self.len]
-    }
-
-    fn push(&mut self, f: CanFrame) {
-        if self.len < MAX_TX_FRAMES {
-            self.frames[self.len] = f;
-            self.len += 1;
-        }
-    }
-}
 
 /// What one cycle did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -141,35 +124,6 @@ fn input_groups_of_findings(bits: u32) -> u32 {
         }
     }
     g
-}
-
-/// One received message: its checks, where its values live, which inputs it carries.
-#[derive(Clone, Debug)]
-struct RxSlot {
-    message: usize,
-    check: RxCheck,
-    /// Offset of its signals in `Gateway::values`.
-    offset: usize,
-    /// `input_group` bits of the inputs it carries.
-    groups: u32,
-    /// `status::FAULT_*` bit of what first made it lose trust (cleared once valid).
-    cause: u32,
-    was_valid: bool,
-}
-
-/// Where a logical input is read: slot, flat value index, scale.
-#[derive(Clone, Copy, Debug)]
-struct InputSource {
-    slot: usize,
-    value: usize,
-    scale: f64,
-}
-
-/// One transmitted message and the outputs it carries.
-#[derive(Clone, Debug)]
-struct TxSlot {
-    message: usize,
-    counter: u8,
 }
 
 /// The gateway's pure core. See the module documentation.
@@ -373,128 +327,6 @@ impl Gateway {
         })
     }
 
-    /// A received frame with its receive time `now_s` [s]: length, E2E and counter checks,
-    /// decode, store. A frame that fails any check changes none of the stored values.
-    pub fn on_frame(&mut self, now_s: f64, frame: &CanFrame) {
-        self.counters.frames += 1;
-        if frame.is_error() {
-            self.counters.error_frames += 1;
-            return;
-        }
-        if frame.is_remote() {
-            self.counters.remote_frames += 1;
-            return;
-        }
-        let (id, ext) = (frame.raw_id(), frame.is_extended());
-        if self.whitelist.is_ours(id, ext) {
-            self.counters.tx_conflict += 1;
-            self.tx_conflict = true;
-            return;
-        }
-        let Some(m) = self.network.message_index(id, ext) else {
-            self.counters.unknown_id += 1;
-            return;
-        };
-        let Some(s) = self.slot_of_message[m] else {
-            self.counters.unsubscribed += 1;
-            return;
-        };
-        let msg = &self.network.messages[m];
-        let slot = &mut self.slots[s];
-        let count = &mut self.counters.messages[s];
-        let data = frame.data();
-        let n = msg.signals.len();
-        let check = if data.len() != msg.len {
-            FrameCheck::BadLength
-        } else {
-            match e2e::verify(msg, data) {
-                Err(_) => FrameCheck::BadChecksum,
-                Ok(c) => match msg.decode(data, &mut self.scratch[..n]) {
-                    Err(_) => FrameCheck::Undecodable,
-                    Ok(()) => FrameCheck::Ok { counter: Some(c) },
-                },
-            }
-        };
-        match slot.check.on_frame(now_s, check, &self.rx_limits) {
-            Ok(verdict) => {
-                count.accepted += 1;
-                if verdict == CounterVerdict::Unexpected {
-                    count.counter_jump += 1;
-                    if slot.check.counter_score() >= self.rx_limits.counter_score_max {
-                        slot.cause |= if slot.cause == 0 {
-                            status::FAULT_COUNTER
-                        } else {
-                            0
-                        };
-                    }
-                }
-                self.values[slot.offset..slot.offset + n].copy_from_slice(&self.scratch[..n]);
-            }
-            Err(why) => {
-                let bit = match why {
-                    RxReject::Length => {
-                        count.length += 1;
-                        status::FAULT_CRC
-                    }
-                    RxReject::Checksum => {
-                        count.checksum += 1;
-                        status::FAULT_CRC
-                    }
-                    RxReject::Undecodable => {
-                        count.undecodable += 1;
-                        status::FAULT_CRC
-                    }
-                    RxReject::RepeatedCounter => {
-                        count.counter_repeat += 1;
-                        status::FAULT_COUNTER
-                    }
-                };
-                if slot.cause == 0 {
-                    slot.cause = bit;
-                }
-            }
-        }
-    }
-
-    fn input(&self, i: Input) -> f64 {
-        match self.sources[i.index()] {
-            Some(src) => self.values[src.value] * src.scale,
-            None => f64::NAN,
-        }
-    }
-
-    fn input_valid(&self, i: Input) -> bool {
-        match self.sources[i.index()] {
-            Some(src) => self.slots[src.slot].check.is_valid(&self.rx_limits),
-            None => false,
-        }
-    }
-
-    /// The controller's inputs from the latest stored values, `mu` only when valid.
-    fn assemble(&self, dt_s: f64) -> Inputs {
-        use Input::*;
-        let four = |a, b, c, d| [self.input(a), self.input(b), self.input(c), self.input(d)];
-        let friction_valid = self.input_valid(FrictionCoeff)
-            && self.input_valid(FrictionValid)
-            && self.input(FrictionValid) > 0.5;
-        Inputs {
-            dt_s,
-            wheel_speed_radps: four(WheelSpeedFl, WheelSpeedFr, WheelSpeedRl, WheelSpeedRr),
-            steer_wheel_rad: self.input(SteerWheelAngle),
-            steer_wheel_rate_radps: self.input(SteerWheelRate),
-            yaw_rate_radps: self.input(YawRate),
-            ax_mps2: self.input(LongAccel),
-            ay_mps2: self.input(LatAccel),
-            motor_torque_nm: four(MotorTorqueFl, MotorTorqueFr, MotorTorqueRl, MotorTorqueRr),
-            motor_speed_radps: four(MotorSpeedFl, MotorSpeedFr, MotorSpeedRl, MotorSpeedRr),
-            motor_fault: [MotorFaultFl, MotorFaultFr, MotorFaultRl, MotorFaultRr]
-                .map(|i| self.input_valid(i) && self.input(i) > 0.5),
-            driver_torque_nm: self.input(DriverTorque),
-            brake_pressed: self.input(BrakePressed) > 0.5,
-            mu: friction_valid.then(|| self.input(FrictionCoeff)),
-        }
-    }
-
     /// One control cycle at `now_s` [s]; `last_cycle_us` [us] (the previous cycle's compute
     /// time) goes into `TVGW_STATUS.CYCLE_TIME_US`. Writes the torque request frames and
     /// `TVGW_STATUS` into `out`.
@@ -673,73 +505,6 @@ impl Gateway {
             outputs,
             correction_weight: w,
             guard_violations: g.violations,
-        }
-    }
-
-    fn output_value(o: Output, state: State, faults: u32, out: &Outputs, cycle_us: u32) -> f64 {
-        let v = match o {
-            Output::TorqueRequestFl => out.torque_nm[0],
-            Output::TorqueRequestFr => out.torque_nm[1],
-            Output::TorqueRequestRl => out.torque_nm[2],
-            Output::TorqueRequestRr => out.torque_nm[3],
-            Output::StatusState => f64::from(state.code()),
-            Output::StatusFaults => f64::from(faults),
-            Output::StatusYawRateRef => out.yaw_rate_ref_radps,
-            Output::StatusYawMomentReq => out.yaw_moment_req_nm,
-            Output::StatusRho2Max => out.rho2_max_est,
-            Output::StatusCycleTimeUs => f64::from(cycle_us),
-        };
-        if v.is_finite() {
-            v
-        } else {
-            0.0
-        }
-    }
-
-    fn encode(
-        &mut self,
-        state: State,
-        faults: u32,
-        outputs: &Outputs,
-        cycle_us: u32,
-        out: &mut TxFrames,
-    ) {
-        for t in 0..self.tx.len() {
-            let m = self.tx[t].message;
-            let msg = &self.network.messages[m];
-            let n = msg.signals.len();
-            let values = &mut self.tx_values[..n];
-            values.fill(f64::NAN);
-            for &o in Output::ALL {
-                let b = self.map.output(o);
-                if b.message == m {
-                    values[b.signal] =
-                        b.from_si(Self::output_value(o, state, faults, outputs, cycle_us));
-                }
-            }
-            let mut data = [0u8; 8];
-            match msg.encode(values, &mut data) {
-                Ok(report) => {
-                    if !report.is_clean() {
-                        self.counters.tx_clamped += report.clamped as u64;
-                    }
-                }
-                Err(_) => {
-                    self.counters.tx_blocked += 1;
-                    continue;
-                }
-            }
-            let counter = self.tx[t].counter;
-            if e2e::protect(msg, counter, &mut data).is_err() {
-                self.counters.tx_blocked += 1;
-                continue;
-            }
-            self.tx[t].counter = e2e::counter_next(counter);
-            let len = msg.len.min(8);
-            match CanFrame::new(msg.id, msg.extended, &data[..len]) {
-                Some(f) if self.whitelist.allows(msg.id, msg.extended, len) => out.push(f),
-                _ => self.counters.tx_blocked += 1,
-            }
         }
     }
 
