@@ -125,7 +125,10 @@ fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
         .unwrap_or(f64::INFINITY);
     let cycles = summary["stats"]["cycles"].as_f64().unwrap_or(0.0);
     let missed = summary["stats"]["missed"].as_f64().unwrap_or(f64::INFINITY);
-    let real_time = slip_s < 0.05 * duration_s && missed < 0.05 * cycles.max(1.0);
+    // Under emulation a run counts as real time only if the gateway itself missed under 1 %
+    // of its deadlines (the gap limits below allow no more); a native host gets 5 %.
+    let missed_share = if emulated() { 0.01 } else { 0.05 };
+    let real_time = slip_s < 0.05 * duration_s && missed < missed_share * cycles.max(1.0);
     eprintln!(
         "real time kept: {real_time} (vehicle slipped {slip_s:.3} s, gateway missed {missed} of {cycles} deadlines)"
     );
