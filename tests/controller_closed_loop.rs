@@ -329,8 +329,11 @@ fn estimator_forces_and_loads_match_the_plant_in_a_steady_turn() {
             plant.fx
         );
     }
-    assert_eq!(e.mu, cp.default_mu);
+    // No friction on the bus: the low default, raised to the friction the turn shows.
     assert!(!e.mu_from_bus);
+    let shown = plant.ax.hypot(plant.ay) / G;
+    assert!(shown > cp.default_mu);
+    assert!((e.mu - shown).abs() < 0.03, "mu {} vs shown {shown}", e.mu);
 }
 
 #[test]

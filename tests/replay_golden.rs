@@ -41,9 +41,9 @@ fn golden_log_replays_to_the_frames_the_daemon_sent() {
         .args([
             "replay",
             GOLDEN,
-            // The golden log was recorded with the paper's mpc, the daemon's default then.
+            // The controller tools/record-golden runs.
             "--controller",
-            "mpc",
+            "mpc-coupled",
             "-o",
             out_path.to_str().unwrap(),
             "--check",

@@ -25,7 +25,14 @@
 //!   low-passed finite difference.
 //! * **Fy**: the axle forces that satisfy the lateral force balance m ay and the yaw balance
 //!   Iz dr/dt (Eq 16) given the Fx, each axle split between its wheels by Fz.
-//! * **mu**: the bus value when valid (clamped to 0.05..1.5), else the configured default.
+//! * **mu**: the bus value when valid (clamped to 0.05..1.5), else the configured default;
+//!   then, beyond the paper (`friction_observer`), never below the friction the car has
+//!   shown: the road gives at least |(ax, ay)| / (mu_y g) (filtered, bias-corrected; a peak
+//!   that decays at `friction_shown_decay_per_s`). The paper assumes mu known. A friction
+//!   value that reads low (or a missing one, at the deliberately low `default_mu`) would cap
+//!   Eq 18's reference below the yaw rate the car already has, and the controller would
+//!   fight the driver into a spin; with the floor it only stops asking for more than the
+//!   road has shown. A value that reads high is not caught: see docs/tuning.md.
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -108,7 +115,28 @@ pub struct Estimator {
     /// Low-passed bias-corrected accelerations for the load transfer and Fy.
     ax_f: f64,
     ay_f: f64,
+    friction: FrictionObserver,
     est: Estimate,
+}
+
+/// The friction check of the module doc: the friction the car has shown lately.
+#[derive(Clone, Copy, Debug, Default)]
+struct FrictionObserver {
+    /// [-] peak of |(ax, ay)| / (mu_y g), decaying at `friction_shown_decay_per_s`.
+    mu_shown: f64,
+}
+
+impl FrictionObserver {
+    /// The friction in use: the given one, raised to what the filtered, bias-corrected
+    /// accelerations `a` [m/s2] have shown.
+    fn update(&mut self, p: &ControllerParams, mu_given: f64, a: (f64, f64), dt: f64) -> f64 {
+        if !p.friction_observer {
+            return mu_given;
+        }
+        let mu_now = a.0.hypot(a.1) / (p.mu_y_scale * G);
+        self.mu_shown = mu_now.max(self.mu_shown - p.friction_shown_decay_per_s * dt);
+        mu_given.max(self.mu_shown).clamp(0.05, 1.5)
+    }
 }
 
 /// [-] |ay| / (mu g) below which the lateral accelerometer bias is learnt.
@@ -181,6 +209,7 @@ impl Estimator {
             yaw_accel: Derivative::default(),
             ax_f: 0.0,
             ay_f: 0.0,
+            friction: FrictionObserver::default(),
             est: Estimate::default(),
         }
     }
@@ -236,7 +265,7 @@ impl Estimator {
         let p = &self.params;
         let delta = inp.steer_wheel_rad / g.steering_ratio;
         let r = inp.yaw_rate_radps;
-        let mu = match inp.mu {
+        let mu_given = match inp.mu {
             Some(m) if m.is_finite() => m.clamp(0.05, 1.5),
             _ => p.default_mu,
         };
@@ -276,6 +305,7 @@ impl Estimator {
         self.ax_f += alpha * (inp.ax_mps2 - self.xu[1] - self.ax_f);
         self.ay_f += alpha * (inp.ay_mps2 - self.xv[1] - self.ay_f);
         let (ax, ay) = (self.ax_f, self.ay_f);
+        let mu = self.friction.update(p, mu_given, (ax, ay), dt);
         let mh = g.mass_kg * g.cg_height_m;
         let dlong = mh * ax / (2.0 * g.wheelbase_m);
         let dlat_f = mh * ay / (2.0 * g.half_track_m) * g.lr_m / g.wheelbase_m;
@@ -432,6 +462,51 @@ mod tests {
         let expect = (200.0 / (0.6 * g.static_load_n[0])).powi(2);
         assert!((est.rho2[0] - expect).abs() < 1e-12);
         assert!(est.mu_from_bus && est.mu == 0.6);
+    }
+
+    #[test]
+    fn friction_in_use_is_never_below_what_the_car_has_shown() {
+        let vp = VehicleParams::default();
+        let g = Geometry::new(&vp);
+        let turn = |ay: f64| {
+            let r = ay / 17.5;
+            let d = r * 0.8 / 0.35;
+            Inputs {
+                wheel_speed_radps: [50.0 - d, 50.0 + d, 50.0 - d, 50.0 + d],
+                ay_mps2: ay,
+                yaw_rate_radps: r,
+                mu: Some(0.3),
+                ..Default::default()
+            }
+        };
+        let p = ControllerParams::default();
+        let mut e = Estimator::new(g, &p);
+        // A 0.5 g turn for 0.5 s: the reported 0.3 is raised to what the car shows.
+        for _ in 0..100 {
+            e.update(&turn(0.5 * G), 0.005);
+        }
+        let shown = e.estimate().mu;
+        assert!((shown - 0.5).abs() < 0.02, "{shown}");
+        // Straight again: the shown friction decays at 0.2 per second, to the reported 0.3.
+        for _ in 0..200 {
+            e.update(&turn(0.0), 0.005);
+        }
+        let later = e.estimate().mu;
+        assert!((later - (shown - 0.2)).abs() < 0.02, "{later}");
+        for _ in 0..400 {
+            e.update(&turn(0.0), 0.005);
+        }
+        assert_eq!(e.estimate().mu, 0.3);
+        // Without the observer the reported value is used as it is.
+        let off = ControllerParams {
+            friction_observer: false,
+            ..p
+        };
+        let mut e = Estimator::new(g, &off);
+        for _ in 0..100 {
+            e.update(&turn(0.5 * G), 0.005);
+        }
+        assert_eq!(e.estimate().mu, 0.3);
     }
 
     #[test]

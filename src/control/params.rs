@@ -32,8 +32,11 @@ pub struct ControllerParams {
     pub smoothness_weight: f64,
     /// [-] MPC horizon N (Eq 10, Eq 19), 1..=32. Table 4: 10.
     pub horizon: usize,
-    /// [-] friction coefficient used when the bus has no valid `FRICTION_COEFF`. Default 0.9,
-    /// a dry road (the paper's step steer).
+    /// [-] friction coefficient used when the bus has no valid `FRICTION_COEFF`. Default 0.3,
+    /// deliberately low: the estimator raises mu to what the car shows (`friction_observer`),
+    /// so a low value only stops the controller asking for more yaw than the road has given,
+    /// while a high one (a dry-road 0.9 on a wet road) lets it ask for a yaw rate the road
+    /// cannot give and spin the car (tests/controller_friction.rs).
     pub default_mu: f64,
     /// [-] mu_x / mu: longitudinal capacity Fxmax = mu_x Fz of Eq 5. Default 1 (a circle).
     pub mu_x_scale: f64,
@@ -92,6 +95,14 @@ pub struct ControllerParams {
     /// [Hz] cut-off of the low-pass filter on wheel and yaw accelerations (numerical
     /// derivatives of noisy speeds) used by the force estimate. Default 15 Hz.
     pub derivative_cutoff_hz: f64,
+    /// Beyond the paper: the friction in use is never below what the measured acceleration
+    /// has shown (see `control::estimator`). Without it, a friction value that reads low, or
+    /// a missing one at `default_mu`, caps the reference yaw rate below what the car already
+    /// does, and the controller fights the driver (on mu 0.5 at 50 km/h with 0.3 reported:
+    /// peak sideslip 29.5 deg, against 0.9 with it). Default on.
+    pub friction_observer: bool,
+    /// [1/s] how fast the friction the car has shown is forgotten. Default 0.2 per second.
+    pub friction_shown_decay_per_s: f64,
 }
 
 impl Default for ControllerParams {
@@ -105,7 +116,7 @@ impl Default for ControllerParams {
             penalty_exponent: 6,
             smoothness_weight: 80.0,
             horizon: 10,
-            default_mu: 0.9,
+            default_mu: 0.3,
             mu_x_scale: 1.0,
             mu_y_scale: 1.0,
             min_control_speed_mps: 3.0,
@@ -115,6 +126,8 @@ impl Default for ControllerParams {
             lateral_model_noise_mps2: 0.5,
             accel_bias_walk: 0.02,
             derivative_cutoff_hz: 15.0,
+            friction_observer: true,
+            friction_shown_decay_per_s: 0.2,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
             coupled_penalty_gain: 1.0,
@@ -266,6 +279,10 @@ impl ControllerParams {
             ),
             ("controller.accel_bias_walk", self.accel_bias_walk),
             ("controller.derivative_cutoff_hz", self.derivative_cutoff_hz),
+            (
+                "controller.friction_shown_decay_per_s",
+                self.friction_shown_decay_per_s,
+            ),
         ];
         for (field, value) in positive {
             require_positive(field, value)?;
