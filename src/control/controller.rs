@@ -10,7 +10,7 @@ use super::coupled::{CoupledMpc, CycleData};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
-use super::output::{MotorLimits, OutputStage};
+use super::output::{MotorLimits, OutputStage, SlipLimit};
 use super::params::ControllerParams;
 use super::prediction::{predict, Prediction, Targets};
 use super::reference::{desired_yaw_rate, yaw_moment_demand};
@@ -294,6 +294,14 @@ impl Controller {
                 even
             }
         };
+        if self.mode != Mode::Off && self.params.slip_control {
+            let limit = SlipLimit {
+                slip: self.params.slip_limit,
+                gain_nm: self.params.slip_torque_gain_nm,
+            };
+            self.output
+                .limit_slip(&limit, &est.wheel_slip, &inputs.motor_torque_nm);
+        }
         self.finish(
             &target,
             driver,

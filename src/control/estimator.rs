@@ -67,6 +67,8 @@ pub struct Estimate {
     pub fx_n: [f64; 4],
     /// [N] lateral tire forces (wheel frame, left +).
     pub fy_n: [f64; 4],
+    /// [-] longitudinal slip per wheel, (speed the wheel implies - u) / u: + spinning.
+    pub wheel_slip: [f64; 4],
     /// [-] friction coefficient in use.
     pub mu: f64,
     /// Whether `mu` came from the bus (true) or the configured default (false).
@@ -296,10 +298,14 @@ impl Estimator {
         let qa = (p.speed_accel_noise_mps2 * dt).powi(2);
         let qb = p.accel_bias_walk.powi(2) * dt;
         self.pu = fu * self.pu * fu.transpose() + Matrix2::new(qa, 0.0, 0.0, qb);
-        let (uw, spread) = robust_mean(self.wheel_speed_candidates(inp, delta, v_prev));
+        let candidates = self.wheel_speed_candidates(inp, delta, v_prev);
+        let (uw, spread) = robust_mean(candidates);
         let ru = p.speed_wheel_noise_mps.powi(2) + spread * spread;
         kalman_update(&mut self.xu, &mut self.pu, Vector2::new(1.0, 0.0), uw, ru);
         let u = self.xu[0];
+        // Each wheel's longitudinal slip: the C.G. speed it implies against the estimate.
+        let slip_den = u.abs().max(p.min_control_speed_mps);
+        let wheel_slip = candidates.map(|c| (c - u) / slip_den);
 
         // --- loads (from the previous cycle's bias estimates).
         self.ax_f += alpha * (inp.ax_mps2 - self.xu[1] - self.ax_f);
@@ -407,6 +413,7 @@ impl Estimator {
             fz_n: fz,
             fx_n: fx,
             fy_n: fy,
+            wheel_slip,
             mu,
             mu_from_bus: matches!(inp.mu, Some(m) if m.is_finite()),
             rho2: rho,

@@ -7,8 +7,10 @@
 //! reach it; otherwise as close as they allow):
 //!
 //! 1. the hard limits: each motor's torque limit and power limit |T omega| <= Pmax (zero for
-//!    a faulted inverter). The result is the new accumulated command (anti-windup: it never
-//!    runs beyond what the motors can do);
+//!    a faulted inverter), and the bounds of the wheel-slip limiter
+//!    ([`OutputStage::limit_slip`]) on a wheel that spins or locks. The result is the new
+//!    accumulated command (anti-windup: it never runs beyond what the motors and tires can
+//!    do);
 //! 2. the rate limit around the previous request, inside the hard limits (which win where
 //!    the box would be empty). The result is the request sent.
 //!
@@ -66,6 +68,19 @@ pub struct OutputStage {
     accumulator: [f64; 4],
     /// [Nm] the last request sent per wheel.
     command: [f64; 4],
+    /// [Nm] the slip limiter's bounds for the next `apply` (infinite: none).
+    slip_lo: [f64; 4],
+    slip_hi: [f64; 4],
+}
+
+/// The wheel-slip limiter's settings (beyond the paper: in-wheel motors can spin a lightly
+/// loaded wheel that the allocation over-asks when the friction it assumes is not there).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlipLimit {
+    /// [-] longitudinal slip beyond which a wheel's torque is cut.
+    pub slip: f64,
+    /// [Nm] torque cut per unit of slip beyond `slip`, from the wheel's reported torque.
+    pub gain_nm: f64,
 }
 
 /// The least-squares move of `target` into the boxes `[lo, hi]` whose sum is `sum`:
@@ -118,6 +133,29 @@ impl OutputStage {
             limits,
             accumulator: [0.0; 4],
             command: [0.0; 4],
+            slip_lo: [f64::NEG_INFINITY; 4],
+            slip_hi: [f64::INFINITY; 4],
+        }
+    }
+
+    /// Bounds for the next [`OutputStage::apply`] from each wheel's longitudinal slip
+    /// `slip` [-] and reported torque `torque_nm` [Nm]: a wheel spinning under drive
+    /// (slip above the limit) may ask at most its reported torque less `gain` per unit of the
+    /// excess, and no less than zero's side; a wheel locking under braking, the mirror image.
+    /// The sum stays the driver's where the other wheels can take it.
+    pub fn limit_slip(&mut self, limit: &SlipLimit, slip: &[f64; 4], torque_nm: &[f64; 4]) {
+        for i in 0..4 {
+            self.slip_lo[i] = f64::NEG_INFINITY;
+            self.slip_hi[i] = f64::INFINITY;
+            let (s, t) = (slip[i], torque_nm[i]);
+            if !(s.is_finite() && t.is_finite()) {
+                continue;
+            }
+            if s > limit.slip {
+                self.slip_hi[i] = (t - limit.gain_nm * (s - limit.slip)).max(0.0);
+            } else if s < -limit.slip {
+                self.slip_lo[i] = (t + limit.gain_nm * (-s - limit.slip)).min(0.0);
+            }
         }
     }
 
@@ -169,8 +207,10 @@ impl OutputStage {
             } else {
                 self.limits.torque_bound(omega[i])
             };
-            hard_lo[i] = -bound;
-            hard_hi[i] = bound;
+            // The slip bounds shape the accumulated command only: the request follows it
+            // at the rate limit, which a motor must not exceed.
+            hard_lo[i] = (-bound).max(self.slip_lo[i].min(bound));
+            hard_hi[i] = bound.min(self.slip_hi[i].max(-bound));
             let prev = self.command[i];
             lo[i] = (-bound).max((prev - step).min(bound));
             hi[i] = bound.min((prev + step).max(-bound));
@@ -182,6 +222,8 @@ impl OutputStage {
         let limited = (0..4).any(|i| (t[i] - (target[i] + shift)).abs() > 1e-6);
         self.accumulator = acc;
         self.command = t;
+        self.slip_lo = [f64::NEG_INFINITY; 4];
+        self.slip_hi = [f64::INFINITY; 4];
         (
             t,
             LimitReport {
@@ -271,5 +313,31 @@ mod tests {
         for x in t {
             assert!((x - 500.0).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_spinning_wheel_gives_its_torque_to_the_others_at_the_rate_limit() {
+        let mut s = stage();
+        s.set_command([300.0; 4]);
+        let limit = SlipLimit {
+            slip: 0.2,
+            gain_nm: 5000.0,
+        };
+        // RL spins at 0.3 slip while it reports 300 Nm: at most 300 - 5000 * 0.1 = -200,
+        // so no more than zero (the limiter only takes drive torque away).
+        s.limit_slip(&limit, &[0.0, 0.05, 0.3, -0.1], &[300.0; 4]);
+        let (t, _) = s.apply(&[300.0; 4], 1200.0, &[50.0; 4], &[false; 4], 0.005);
+        // The accumulated command moves at once; the request follows at 100 Nm per cycle.
+        assert_eq!(s.accumulator()[2], 0.0);
+        assert!((t[2] - 200.0).abs() < 1e-9, "{t:?}");
+        assert!((t.iter().sum::<f64>() - 1200.0).abs() < 1e-9, "{t:?}");
+        // The bounds last one cycle: without a new call the wheel is free again.
+        let (t, _) = s.apply(&[300.0; 4], 1200.0, &[50.0; 4], &[false; 4], 0.005);
+        assert!((t[2] - 300.0).abs() < 1e-9, "{t:?}");
+        // A locking wheel under braking is held from below the same way.
+        s.set_command([-300.0; 4]);
+        s.limit_slip(&limit, &[-0.3, 0.0, 0.0, 0.0], &[-300.0; 4]);
+        s.apply(&[-300.0; 4], -1200.0, &[50.0; 4], &[false; 4], 0.005);
+        assert_eq!(s.accumulator()[0], 0.0);
     }
 }

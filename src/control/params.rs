@@ -103,6 +103,19 @@ pub struct ControllerParams {
     pub friction_observer: bool,
     /// [1/s] how fast the friction the car has shown is forgotten. Default 0.2 per second.
     pub friction_shown_decay_per_s: f64,
+    /// Beyond the paper: a wheel-slip limiter in the output stage (yaw-control modes only).
+    /// Where the allocation asks a lightly loaded wheel for more than its tire can take, the
+    /// wheel spins up. The limiter cuts that wheel's torque and moves it to the others.
+    /// Default on.
+    pub slip_control: bool,
+    /// [-] longitudinal slip beyond which the limiter cuts a wheel's torque. Default 0.2,
+    /// past the tire's peak slip: it stops a wheel running away (on mu 0.5 at the lane-change
+    /// limit a wheel reached 1.27 without it, 0.31 with it) and leaves the tuning study's
+    /// figures on mu 0.75 as they were; 0.1 also cut the slips of those runs and moved them.
+    pub slip_limit: f64,
+    /// [Nm] the cut per unit of slip beyond `slip_limit`, from the wheel's reported torque.
+    /// Default 5000 (at 0.3 slip, 500 Nm below what the wheel is given).
+    pub slip_torque_gain_nm: f64,
 }
 
 impl Default for ControllerParams {
@@ -128,6 +141,9 @@ impl Default for ControllerParams {
             derivative_cutoff_hz: 15.0,
             friction_observer: true,
             friction_shown_decay_per_s: 0.2,
+            slip_control: true,
+            slip_limit: 0.2,
+            slip_torque_gain_nm: 5000.0,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
             coupled_penalty_gain: 1.0,
@@ -283,6 +299,8 @@ impl ControllerParams {
                 "controller.friction_shown_decay_per_s",
                 self.friction_shown_decay_per_s,
             ),
+            ("controller.slip_limit", self.slip_limit),
+            ("controller.slip_torque_gain_nm", self.slip_torque_gain_nm),
         ];
         for (field, value) in positive {
             require_positive(field, value)?;
