@@ -12,22 +12,22 @@
 //! * `controller_step/{nonpredictive,mpc,mpc_coupled}`: estimate + high level + low level +
 //!   limits for one cycle of a sinusoidal-steering run.
 //!
-//! Medians of one run on a quiet 2-core machine (load average 0.6; compare the ratios,
+//! Medians of one run on a quiet 2-core machine (load average under 1; compare the ratios,
 //! measured side by side):
 //!
 //! | benchmark | median | ratio |
 //! |---|---|---|
-//! | mpc_solve/block_tridiagonal | 0.80 us | 1 |
-//! | mpc_solve/dense_cholesky | 5.16 us | 6.4x slower |
-//! | mpc_solve/clarabel | 193 us | 241x slower |
-//! | mpc_solve/coupled | 1.38 us | 1.7x the paper's solve |
-//! | controller_step/nonpredictive | 0.36 us | |
-//! | controller_step/mpc | 1.33 us | |
-//! | controller_step/mpc_coupled | 2.39 us | |
+//! | mpc_solve/block_tridiagonal | 0.81 us | 1 |
+//! | mpc_solve/dense_cholesky | 5.43 us | 6.7x slower |
+//! | mpc_solve/clarabel | 212 us | 263x slower |
+//! | mpc_solve/coupled | 1.48 us | 1.8x the paper's solve |
+//! | controller_step/nonpredictive | 0.39 us | |
+//! | controller_step/mpc | 1.37 us | |
+//! | controller_step/mpc_coupled | 2.46 us | |
 //!
 //! On the same machine busy with compile jobs (load average 6-10) every figure was 2-4x
 //! higher (coupled solve 2.4-3.9 us, mpc_coupled step 9.1 us); the ratios stayed within
-//! 6.4-8.8x (dense) and 240-400x (clarabel).
+//! 6.7-8.8x (dense) and 260-400x (clarabel).
 
 use std::time::Duration;
 
