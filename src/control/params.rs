@@ -110,8 +110,9 @@ pub struct ControllerParams {
     pub slip_control: bool,
     /// [-] longitudinal slip beyond which the limiter cuts a wheel's torque. Default 0.2,
     /// past the tire's peak slip: it stops a wheel running away (on mu 0.5 at the lane-change
-    /// limit a wheel reached 1.27 without it, 0.31 with it) and leaves the tuning study's
-    /// figures on mu 0.75 as they were; 0.1 also cut the slips of those runs and moved them.
+    /// limit a wheel reached 1.27 without it, 0.31 with it) and leaves the default's figures
+    /// of the tuning study on mu 0.75 as they were; 0.1 also cut the slips of those runs and
+    /// moved them (RMS error 1.50 to 1.60 deg/s, and no longer stable to 45 km/h).
     pub slip_limit: f64,
     /// [Nm] the cut per unit of slip beyond `slip_limit`, from the wheel's reported torque.
     /// Default 5000 (at 0.3 slip, 500 Nm below what the wheel is given).
