@@ -11,8 +11,9 @@
 //!    ([`OutputStage::limit_slip`]) on a wheel that spins or locks. The result is the new
 //!    accumulated command (anti-windup: it never runs beyond what the motors and tires can
 //!    do);
-//! 2. the rate limit around the previous request, inside the hard limits (which win where
-//!    the box would be empty). The result is the request sent.
+//! 2. the rate limit around the previous request, inside the motor limits (which win where
+//!    the box would be empty; the slip bounds do not narrow this stage, so a cut wheel
+//!    follows its accumulated command at the rate limit). The result is the request sent.
 //!
 //! Keeping the accumulator ahead of the rate limiter lets `reset` put it back on the driver's
 //! even split while the request still moves there at the rate limit.
@@ -138,11 +139,11 @@ impl OutputStage {
         }
     }
 
-    /// Bounds for the next [`OutputStage::apply`] from each wheel's longitudinal slip
-    /// `slip` [-] and reported torque `torque_nm` [Nm]: a wheel spinning under drive
-    /// (slip above the limit) may ask at most its reported torque less `gain` per unit of the
-    /// excess, and no less than zero's side; a wheel locking under braking, the mirror image.
-    /// The sum stays the driver's where the other wheels can take it.
+    /// Bounds for the next [`OutputStage::apply`] only, from each wheel's longitudinal slip
+    /// `slip` [-] and reported torque `torque_nm` [Nm]: a wheel spinning under drive (slip
+    /// above the limit) may be asked at most its reported torque less `gain` per unit of the
+    /// excess, and never less than zero on that account; a wheel locking under braking, the
+    /// mirror image. The sum stays the driver's where the other wheels can take it.
     pub fn limit_slip(&mut self, limit: &SlipLimit, slip: &[f64; 4], torque_nm: &[f64; 4]) {
         for i in 0..4 {
             self.slip_lo[i] = f64::NEG_INFINITY;
