@@ -6,12 +6,16 @@
 use std::io::Cursor;
 use std::sync::OnceLock;
 
-use tvgw::can::candump::{Reader, Record};
+use tvgw::can::candump::{Reader, Record, MAX_LINE_BYTES};
 use tvgw::can::map::SignalMap;
-use tvgw::can::{e2e, CanFrame, Network};
+use tvgw::can::{e2e, Network};
 use tvgw::config::Config;
-use tvgw::control::{Controller, Inputs, Mode};
-use tvgw::gateway::{Bus, Gateway, TxFrames};
+use tvgw::control::{Controller, Inputs};
+
+#[path = "gateway_props.rs"]
+mod gateway_props;
+#[allow(unused_imports)]
+pub use gateway_props::{gateway_active, recovery_window, ActiveStats, MAX_CYCLES, MODES};
 
 fn embedded() -> &'static (Network, SignalMap, Config) {
     static E: OnceLock<(Network, SignalMap, Config)> = OnceLock::new();
@@ -86,25 +90,36 @@ pub fn dbc_parse(data: &[u8]) {
     }
 }
 
+/// Largest number of frames one input decodes.
+pub const MAX_FRAMES: u32 = 64;
+
 /// Any frame on any of our DBC's identifiers: decode never panics; decoded values re-encode
 /// to the same payload bits the signals cover (decode(encode(decode(x))) == decode(x)), and
 /// a frame protected with `e2e::protect` verifies with its counter.
 pub fn frame_decode(data: &[u8]) {
     let (net, _, _) = embedded();
     let mut b = Bytes::new(data);
-    while !b.is_empty() {
+    let n_max = net
+        .messages
+        .iter()
+        .map(|m| m.signals.len())
+        .max()
+        .unwrap_or(0);
+    let (mut v, mut v2) = (vec![0.0; n_max], vec![0.0; n_max]);
+    let mut frames = 0;
+    while !b.is_empty() && frames < MAX_FRAMES {
+        frames += 1;
         let m = &net.messages[usize::from(b.u8()) % net.messages.len()];
         let len = usize::from(b.u8() % 9);
         let mut payload = [0u8; 8];
         payload.iter_mut().for_each(|x| *x = b.u8());
-        let mut v = vec![0.0; m.signals.len()];
-        match m.decode(&payload[..len], &mut v) {
+        let (v, v2) = (&mut v[..m.signals.len()], &mut v2[..m.signals.len()]);
+        match m.decode(&payload[..len], v) {
             Err(_) => assert!(len < m.len, "{}: decode refused {len} bytes", m.name),
             Ok(()) => {
                 let mut enc = [0u8; 8];
-                m.encode(&v, &mut enc).expect("encode what was decoded");
-                let mut v2 = vec![0.0; m.signals.len()];
-                m.decode(&enc, &mut v2).expect("decode");
+                m.encode(v, &mut enc).expect("encode what was decoded");
+                m.decode(&enc, v2).expect("decode");
                 for (i, (a, c)) in v.iter().zip(v2.iter()).enumerate() {
                     // Encoding clamps to the DBC range: a raw value beyond it comes back
                     // clamped, everything else exactly.
@@ -126,151 +141,60 @@ pub fn frame_decode(data: &[u8]) {
     }
 }
 
-/// Any text through the candump reader: never panics, errors carry a line number, and
-/// every record read prints as a line that parses back to the same record.
+/// Any bytes through the candump reader: never panics; every non-empty line gives exactly
+/// one item, in order (a bad line never costs a good one): an error naming that line (not
+/// UTF-8, too long, not a candump line), or a record that prints as a line parsing back to
+/// it.
 pub fn candump_lines(data: &[u8]) {
-    let mut lines = 0;
+    let mut lines = data.split(|&b| b == b'\n').enumerate().filter(|(_, l)| {
+        l.len() > MAX_LINE_BYTES || std::str::from_utf8(l).map_or(true, |t| !t.trim().is_empty())
+    });
     for r in Reader::new(Cursor::new(data)) {
-        lines += 1;
+        let (k, line) = lines.next().expect("an item for every non-empty line");
         match r {
             Ok(rec) => {
-                let line = rec.to_string();
-                let back: Record = line.parse().expect("a printed record parses");
-                assert_eq!(back, rec, "{line}");
+                assert!(
+                    line.len() <= MAX_LINE_BYTES,
+                    "line {} of {} bytes",
+                    k + 1,
+                    line.len()
+                );
+                let text = rec.to_string();
+                let back: Record = text.parse().expect("a printed record parses");
+                assert_eq!(back, rec, "{text}");
             }
-            Err(e) => assert!(e.line() >= 1),
-        }
-        if lines > 100_000 {
-            break;
+            Err(e) => assert_eq!(e.line(), k + 1, "{e}"),
         }
     }
+    assert!(lines.next().is_none(), "a line without its item");
 }
 
-/// Arbitrary frames (on our identifiers, with valid or broken E2E, and on others) and
-/// cycles at arbitrary times (backwards and far ahead too) through the gateway: every cycle
-/// sends the four torque requests and the status, whitelisted and E2E protected, with finite
-/// values within the guard's torque limit and rate limit.
-pub fn gateway_run(data: &[u8]) {
-    let (net, map, cfg) = embedded();
-    let mut gw = match Gateway::new(&cfg.core(), net.clone(), map.clone(), Mode::Mpc) {
-        Ok(g) => g,
-        Err(e) => panic!("embedded configuration refused: {e}"),
-    };
-    let lim = &cfg.safety;
-    let mut b = Bytes::new(data);
-    let mut now = 0u64;
-    let mut counters = [0u8; 64];
-    let mut last_torque: Option<[f64; 4]> = None;
-    let mut last_cycle: Option<u64> = None;
-    let mut out = TxFrames::default();
-    let mut steps = 0;
-    while !b.is_empty() && steps < 4000 {
-        steps += 1;
-        let op = b.u8();
-        match op % 8 {
-            0..=4 => {
-                // A frame of one of the DBC's messages, E2E valid unless the byte says not.
-                let mi = usize::from(b.u8()) % net.messages.len();
-                let m = &net.messages[mi];
-                let mut payload = [0u8; 8];
-                payload.iter_mut().for_each(|x| *x = b.u8());
-                let flags = b.u8();
-                if flags & 1 == 0 {
-                    let c = &mut counters[mi % 64];
-                    if flags & 2 == 0 {
-                        *c = e2e::counter_next(*c);
-                    }
-                    let _ = e2e::protect(m, *c, &mut payload);
-                }
-                let len = if flags & 4 == 0 {
-                    m.len
-                } else {
-                    usize::from(flags >> 4) % 9
-                };
-                if let Some(f) = CanFrame::new(m.id, m.extended, &payload[..len]) {
-                    gw.on_frame(now, Bus::MAIN, &f);
-                }
-                now += u64::from(b.u8()) * 100;
-            }
-            5 => {
-                let id = u32::from(b.u16()) & 0x7FF;
-                let mut payload = [0u8; 8];
-                payload.iter_mut().for_each(|x| *x = b.u8());
-                if let Some(f) = CanFrame::new(id, false, &payload) {
-                    gw.on_frame(now, Bus::MAIN, &f);
-                }
-            }
-            6 if b.u8() == 0 => {
-                // A clock glitch: backwards, far ahead, or anywhere.
-                let t = match b.u8() % 3 {
-                    0 => now / 2,
-                    1 => u64::MAX - u64::from(b.u16()),
-                    _ => b.f64().to_bits(),
-                };
-                let r = gw.cycle(t, u32::from(b.u16()), &mut out);
-                check_cycle(net, &out, &r.outputs.torque_nm, None, lim);
-                last_torque = Some(r.outputs.torque_nm);
-                last_cycle = None;
-            }
-            _ => {
-                now += 5000;
-                let r = gw.cycle(now, u32::from(b.u16()), &mut out);
-                let dt = last_cycle.map(|t| (now - t) as f64 * 1e-6);
-                check_cycle(net, &out, &r.outputs.torque_nm, last_torque.zip(dt), lim);
-                last_torque = Some(r.outputs.torque_nm);
-                last_cycle = Some(now);
-            }
-        }
-    }
+/// One controller per mode, built once (each run starts from a clone).
+fn controllers() -> &'static [Controller] {
+    static C: OnceLock<Vec<Controller>> = OnceLock::new();
+    C.get_or_init(|| {
+        let (_, _, cfg) = embedded();
+        MODES
+            .iter()
+            .map(|&m| Controller::new(&cfg.vehicle, &cfg.controller, m))
+            .collect()
+    })
 }
 
-fn check_cycle(
-    net: &Network,
-    out: &TxFrames,
-    torque: &[f64; 4],
-    prev: Option<([f64; 4], f64)>,
-    lim: &tvgw::safety::SafetyParams,
-) {
-    assert_eq!(out.len, 5, "five frames every cycle");
-    for f in out.as_slice() {
-        let m = net
-            .message_index(f.raw_id(), f.is_extended())
-            .map(|i| &net.messages[i])
-            .expect("a DBC message");
-        assert_eq!(m.sender, "TVGW");
-        e2e::verify(m, f.data()).expect("E2E valid");
-        let mut v = vec![0.0; m.signals.len()];
-        m.decode(f.data(), &mut v).expect("decodes");
-        assert!(v.iter().all(|x| x.is_finite()));
-    }
-    for t in torque {
-        assert!(t.is_finite() && t.abs() <= lim.max_torque_nm, "{torque:?}");
-    }
-    if let Some((p, dt)) = prev {
-        let dt = dt.clamp(0.0, tvgw::safety::guard::MAX_RATE_DT_S);
-        for (a, b) in torque.iter().zip(p.iter()) {
-            assert!(
-                (a - b).abs() <= lim.max_torque_rate_nmps * dt + 1e-6,
-                "{p:?} -> {torque:?} in {dt} s"
-            );
-        }
-    }
-}
+/// Largest number of controller steps one input drives.
+pub const MAX_CONTROLLER_STEPS: u32 = 128;
 
-/// The controller with arbitrary inputs, non-finite ones included: outputs are always
-/// finite and each torque within the motor's limit.
+/// The controller in every mode (the first byte picks it from [`MODES`], the default
+/// included) with arbitrary inputs, non-finite ones included: outputs are always finite and
+/// each torque within the motor's limit.
 pub fn controller_step(data: &[u8]) {
     let (_, _, cfg) = embedded();
     let mut b = Bytes::new(data);
-    let mode = match b.u8() % 3 {
-        0 => Mode::Off,
-        1 => Mode::Nonpredictive,
-        _ => Mode::Mpc,
-    };
-    let mut c = Controller::new(&cfg.vehicle, &cfg.controller, mode);
+    let all = controllers();
+    let mut c = all[usize::from(b.u8()) % all.len()].clone();
     let max = cfg.vehicle.motor_max_torque_nm;
     let mut steps = 0;
-    while !b.is_empty() && steps < 500 {
+    while !b.is_empty() && steps < MAX_CONTROLLER_STEPS {
         steps += 1;
         let mut f = || b.f64();
         let inputs = Inputs {

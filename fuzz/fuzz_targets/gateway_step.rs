@@ -1,7 +1,9 @@
-//! Fuzz target `gateway_step`: the property `props::gateway_run` (see `fuzz/props.rs`).
+//! Fuzz target `gateway_step`: the property `props::gateway_active` (see `fuzz/gateway_props.rs`).
 #![no_main]
 
 #[path = "../props.rs"]
 mod props;
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| props::gateway_run(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    props::gateway_active(data);
+});

@@ -248,12 +248,19 @@ fn hex(b: u8) -> Option<u8> {
     (b as char).to_digit(16).map(|d| d as u8)
 }
 
+/// [bytes] the longest line [`Reader`] takes; a longer one is one malformed line (a CAN FD
+/// frame of 64 bytes with a long interface name is under 200 characters). Its bytes beyond
+/// the limit are skipped without being stored.
+pub const MAX_LINE_BYTES: usize = 4096;
+
 /// Iterator over the records of a `candump -L` log. Empty lines are skipped; a malformed line
-/// yields an error with its line number and iteration goes on; a read error ends it.
+/// (not UTF-8, longer than [`MAX_LINE_BYTES`], not a `candump -L` line) yields an error with
+/// its line number and iteration goes on with the next line, so a bad line never costs a
+/// good one; a read error ends it.
 pub struct Reader<R: BufRead> {
     input: R,
     line: usize,
-    buf: String,
+    buf: Vec<u8>,
     done: bool,
 }
 
@@ -263,7 +270,7 @@ impl<R: BufRead> Reader<R> {
         Reader {
             input,
             line: 0,
-            buf: String::new(),
+            buf: Vec::new(),
             done: false,
         }
     }
@@ -272,6 +279,51 @@ impl<R: BufRead> Reader<R> {
     pub fn line(&self) -> usize {
         self.line
     }
+
+    /// The next line (up to [`MAX_LINE_BYTES`] of it) into `buf`: its full length without
+    /// the newline, or `None` at the end of the input.
+    fn next_line(&mut self) -> std::io::Result<Option<usize>> {
+        self.buf.clear();
+        let mut total = None;
+        loop {
+            let chunk = match self.input.fill_buf() {
+                Ok(c) => c,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e),
+            };
+            if chunk.is_empty() {
+                return Ok(total);
+            }
+            let (body, take) = match chunk.iter().position(|&b| b == b'\n') {
+                Some(i) => (i, i + 1),
+                None => (chunk.len(), chunk.len()),
+            };
+            let room = (MAX_LINE_BYTES + 1).saturating_sub(self.buf.len());
+            self.buf.extend_from_slice(&chunk[..body.min(room)]);
+            self.input.consume(take);
+            total = Some(total.unwrap_or(0) + body);
+            if take > body {
+                return Ok(total);
+            }
+        }
+    }
+
+    /// The current line as text, or why it is not a line.
+    fn text(&self, len: usize) -> Result<&str, String> {
+        if len > MAX_LINE_BYTES {
+            return Err(format!(
+                "line of {len} bytes, longer than {MAX_LINE_BYTES}: not a candump line"
+            ));
+        }
+        std::str::from_utf8(&self.buf).map_err(|e| {
+            let at = e.valid_up_to();
+            format!(
+                "not UTF-8 text: byte 0x{:02X} at column {}",
+                self.buf[at],
+                at + 1
+            )
+        })
+    }
 }
 
 impl<R: BufRead> Iterator for Reader<R> {
@@ -279,22 +331,22 @@ impl<R: BufRead> Iterator for Reader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
-            self.buf.clear();
             self.line += 1;
-            match self.input.read_line(&mut self.buf) {
-                Ok(0) => self.done = true,
-                Ok(_) => {
-                    let text = self.buf.trim();
+            match self.next_line() {
+                Ok(None) => self.done = true,
+                Ok(Some(len)) => {
+                    let syntax = |detail| CandumpError::Syntax {
+                        line: self.line,
+                        detail,
+                    };
+                    let text = match self.text(len) {
+                        Ok(t) => t.trim(),
+                        Err(detail) => return Some(Err(syntax(detail))),
+                    };
                     if text.is_empty() {
                         continue;
                     }
-                    return Some(
-                        text.parse::<Record>()
-                            .map_err(|detail| CandumpError::Syntax {
-                                line: self.line,
-                                detail,
-                            }),
-                    );
+                    return Some(text.parse::<Record>().map_err(syntax));
                 }
                 Err(error) => {
                     self.done = true;
@@ -409,6 +461,57 @@ garbage
             "(1.5) a b c",
         ] {
             assert!(bad.parse::<Record>().is_err(), "{bad}");
+        }
+    }
+
+    /// The bad lines a log can hold, each between two good ones: every good line is read,
+    /// every bad one is one error naming its line, in order.
+    #[test]
+    fn a_bad_line_never_costs_a_good_one() {
+        let good = |t: u32| format!("({t}.0) vcan0 0B1#0000000000000000\n").into_bytes();
+        let long = vec![b'A'; 1 << 20];
+        let mut binary: Vec<u8> = (0..=255u8).collect();
+        binary.retain(|&b| b != b'\n');
+        let bad: [(&[u8], &str); 6] = [
+            (&[0xFF, 0xFE], "not UTF-8 text: byte 0xFF at column 1"),
+            (
+                b"(2.0) vcan0 0B1#00\xC3",
+                "not UTF-8 text: byte 0xC3 at column 19",
+            ),
+            (&long, "line of 1048576 bytes, longer than 4096"),
+            (&binary, "not UTF-8 text: byte 0x80 at column 128"),
+            (b"(1.0) vcan0 0B1:0000", "has no '#'"),
+            (b"\0\0\0", "expected `(seconds) iface id#data`"),
+        ];
+        for (k, (line, why)) in bad.iter().enumerate() {
+            let mut log = good(1);
+            log.extend_from_slice(line);
+            log.push(b'\n');
+            log.extend(good(3));
+            log.extend(good(4));
+            let items: Vec<_> = Reader::new(log.as_slice()).collect();
+            assert_eq!(items.len(), 4, "case {k}");
+            let err = items[1].as_ref().unwrap_err();
+            assert_eq!(err.line(), 2, "case {k}");
+            assert!(err.to_string().contains(why), "case {k}: {err}");
+            let times: Vec<u64> = items.iter().flatten().map(|r| r.t_us).collect();
+            assert_eq!(times, [1_000_000, 3_000_000, 4_000_000], "case {k}");
+        }
+    }
+
+    /// A log cut anywhere (mid-line, mid-byte of a character) keeps every line before the
+    /// cut; the cut line is one error or, cut after a whole frame, a shorter frame.
+    #[test]
+    fn a_truncated_log_keeps_what_came_before() {
+        let log = "(1.000000) vcan0 0B1#0102030405060708\n(2.000000) vcan0 0B1#0102\n";
+        for cut in 0..log.len() {
+            let items: Vec<_> = Reader::new(&log.as_bytes()[..cut]).collect();
+            let whole = log[..cut].matches('\n').count();
+            assert!(
+                items.len() >= whole && items.len() <= whole + 1,
+                "cut {cut}"
+            );
+            assert!(items[..whole].iter().all(|r| r.is_ok()), "cut {cut}");
         }
     }
 }

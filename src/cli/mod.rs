@@ -7,6 +7,7 @@ pub mod dbc;
 pub mod decode;
 pub mod replay;
 pub mod run;
+pub mod safety_report;
 pub mod scenario;
 pub mod sim_ecu;
 pub mod simulate;

@@ -21,6 +21,12 @@
 //! stdout). When the log holds recorded tvgw frames, the replayed torque requests are
 //! compared with them (decoded, i.e. after quantisation) and the result printed; `--check`
 //! makes any difference an error (exit status 1).
+//!
+//! `--safety-report` prints what the safety layer did over the log instead of the frames
+//! (which still go to `-o`): per message the frames received and refused per reason, per
+//! output the frames sent, limited and blocked by the guard and how many of those while
+//! ACTIVE, the time in each state ([`super::safety_report`]); `--safety-report json` as one
+//! JSON object.
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Write};
@@ -39,6 +45,7 @@ use tvgw::gateway::{Bus, Gateway, OwnFrames, TxFrames};
 use tvgw::rt::{Histogram, Percentiles};
 
 use super::args::{ModeArg, NetworkArgs};
+use super::safety_report::SafetyReport;
 
 /// When the replay runs its cycles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -77,6 +84,19 @@ pub struct Args {
     /// Print the time each cycle took (frames in, gateway, frames out) as percentiles.
     #[arg(long)]
     pub timing: bool,
+    /// Print the safety report (receive, transmit, states) to stdout, as a table or as JSON;
+    /// the replayed frames then go to `-o` only.
+    #[arg(long, value_enum, value_name = "FORMAT", num_args = 0..=1, default_missing_value = "text")]
+    pub safety_report: Option<ReportFormat>,
+}
+
+/// How `--safety-report` prints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReportFormat {
+    /// Tables for a reader.
+    Text,
+    /// One JSON object.
+    Json,
 }
 
 /// What the log holds, in order.
@@ -186,13 +206,17 @@ struct Replay<'a> {
     cmp: Comparison,
     cycles: u64,
     inputs: u64,
+    report: Option<SafetyReport>,
 }
 
 impl Replay<'_> {
     /// One cycle at `t_us` [us]: its frames written, timed from `start`.
     fn cycle(&mut self, t_us: u64, last_cycle_us: u32, start: Instant) -> io::Result<()> {
-        self.gw.cycle(t_us, last_cycle_us, &mut self.tx);
+        let r = self.gw.cycle(t_us, last_cycle_us, &mut self.tx);
         self.timing.record(start.elapsed().as_micros() as u64);
+        if let Some(report) = &mut self.report {
+            report.on_cycle(t_us, &r, &self.tx);
+        }
         self.cycles += 1;
         for f in self.tx.as_slice() {
             let line = Line {
@@ -323,8 +347,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(p) => Box::new(BufWriter::new(
             File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
         )),
+        None if args.safety_report.is_some() => Box::new(io::sink()),
         None => Box::new(BufWriter::new(io::stdout().lock())),
     };
+    let report = args.safety_report.map(|_| SafetyReport::new(&gw));
     let mut r = Replay {
         gw,
         own,
@@ -335,6 +361,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         cmp: Comparison::default(),
         cycles: 0,
         inputs: 0,
+        report,
     };
     match schedule {
         Schedule::Periodic => r.periodic(&items)?,
@@ -348,6 +375,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         r.inputs,
         r.cycles
     );
+    if let (Some(format), Some(report)) = (args.safety_report, &r.report) {
+        let report = report.finish(&args.log.display().to_string(), r.gw.counters());
+        let mut stdout = io::stdout().lock();
+        match format {
+            ReportFormat::Text => write!(stdout, "{report}")?,
+            ReportFormat::Json => writeln!(stdout, "{}", serde_json::to_string(&report)?)?,
+        }
+        stdout.flush()?;
+    }
     if args.timing {
         eprintln!(
             "tvgw replay: per cycle (inputs since the last cycle, gateway, frames out): {}; mean {:.1} us",

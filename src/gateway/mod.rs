@@ -107,6 +107,8 @@ pub struct CycleReport {
     pub correction_weight: f64,
     /// `safety::guard::violation` bits of this cycle.
     pub guard_violations: u32,
+    /// The wheels (bit 0 FL .. bit 3 RR) whose request the guard limited this cycle.
+    pub guard_limited: u8,
 }
 
 /// A network, map or parameter set the gateway cannot run with.
@@ -139,6 +141,7 @@ fn require_protected(net: &Network, msg: &Message) -> Result<(), GatewayError> {
 }
 
 /// The gateway's pure core. See the module documentation.
+#[derive(Clone)]
 pub struct Gateway {
     network: Network,
     map: SignalMap,
@@ -275,6 +278,7 @@ impl Gateway {
             outputs,
             correction_weight: verdict.correction_weight,
             guard_violations: guarded.violations,
+            guard_limited: guarded.limited,
         }
     }
 

@@ -86,6 +86,9 @@ pub struct GuardReport {
     pub torque_nm: [f64; 4],
     /// `violation::*` bits.
     pub violations: u32,
+    /// The wheels (bit 0 FL .. bit 3 RR) whose request differs from the proposal: the guard
+    /// limited them.
+    pub limited: u8,
 }
 
 impl GuardReport {
@@ -223,9 +226,13 @@ impl Guard {
 
         self.count(v);
         self.last = t;
+        let limited = (0..4)
+            .filter(|&k| proposed[k].is_nan() || (t[k] - proposed[k]).abs() > EPS_NM)
+            .fold(0, |m, k| m | 1 << k);
         GuardReport {
             torque_nm: t,
             violations: v,
+            limited,
         }
     }
 
@@ -441,6 +448,7 @@ mod tests {
         let r = |violations| GuardReport {
             torque_nm: [0.0; 4],
             violations,
+            limited: 0,
         };
         assert_eq!(r(0).fault_bits(State::Active), 0);
         assert_eq!(r(violation::RATE).fault_bits(State::Degraded), 0);

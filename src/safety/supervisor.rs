@@ -409,6 +409,7 @@ mod tests {
         let g = GuardReport {
             torque_nm: [0.0; 4],
             violations: super::super::guard::violation::RATE,
+            limited: 1,
         };
         v.add_output(&g, true);
         assert_eq!(v.faults, status::FAULT_GUARD | status::FAULT_CONTROLLER);
