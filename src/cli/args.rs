@@ -22,11 +22,13 @@ pub struct NetworkArgs {
 }
 
 impl NetworkArgs {
-    /// The network and the map these options name.
-    pub fn load(&self) -> anyhow::Result<(Network, SignalMap)> {
+    /// The network and the map these options name, for a vehicle whose wheels roll on
+    /// `wheel_radius_m` [m] (wheel speeds in linear units).
+    pub fn load(&self, wheel_radius_m: f64) -> anyhow::Result<(Network, SignalMap)> {
         Ok(tvgw::config::load_network(
             self.dbc.as_deref(),
             self.map.as_deref(),
+            wheel_radius_m,
         )?)
     }
 }

@@ -172,7 +172,7 @@ const TORQUE: [Output; 4] = [
 ];
 
 /// The `last_cycle_us` the daemon passed for the cycle of a recorded status frame. The
-/// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4095 us); the
+/// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4094 us); the
 /// gateway uses it for that field and for FAULT_DEADLINE (over one period), so a saturated
 /// value with FAULT_DEADLINE set stands for "more than a period".
 fn cycle_time_us(own: &mut OwnFrames, f: &CanFrame, period_us: u64) -> Option<u32> {
@@ -319,9 +319,10 @@ impl Replay<'_> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = Config::load(args.config.as_deref())?;
-    let (net, map) = args.network.load()?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let own = OwnFrames::new(&net, &map);
     let gw = Gateway::new(&config.core(), net, map, args.controller.into())?;
+    super::run::report_unprotected(&gw);
 
     let file =
         File::open(&args.log).with_context(|| format!("cannot open {}", args.log.display()))?;

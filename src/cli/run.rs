@@ -59,6 +59,18 @@ pub struct Args {
     pub json_summary: bool,
 }
 
+/// Say at start which messages the gateway uses without a checksum or a counter (the map
+/// declares them so); `TVGW_STATUS.FAULTS` carries `UNPROTECTED` while it runs so.
+pub fn report_unprotected(gateway: &Gateway) {
+    let names = gateway.unprotected_messages();
+    if !names.is_empty() {
+        tracing::warn!(
+            "E2E: {} without a checksum or a counter (as the map declares): corruption or a frozen sender on them is caught only by freshness, range and plausibility; TVGW_STATUS.FAULTS reports UNPROTECTED",
+            names.join(", ")
+        );
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     init_tracing();
     let mut config = Config::load(args.config.as_deref())?;
@@ -66,8 +78,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Preset::from(p).apply(&mut config.controller);
     }
     let mode = mode_of(args.controller, args.preset);
-    let (net, map) = args.network.load()?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
+    report_unprotected(&gateway);
     let params = config.gateway.clone();
     let bus = open_bus(&args.iface, &gateway, params.rx_poll_us)?;
     let stop = stop_on_signals()?;

@@ -6,7 +6,7 @@
 //! (and treats them as another node's when they arrive), `tvgw sim-ecu` and `tvgw replay`
 //! recognise our frames by them.
 
-use crate::can::e2e;
+use crate::can::e2e::Scheme;
 use crate::can::map::{Binding, Output, SignalMap};
 use crate::can::{CanFrame, Message, Network};
 
@@ -19,6 +19,8 @@ struct OwnMessage {
     /// Index into the network's messages.
     index: usize,
     message: Message,
+    /// Its E2E scheme (the map's).
+    e2e: Scheme,
     /// The outputs it carries.
     outputs: Vec<(Output, Binding)>,
 }
@@ -36,7 +38,9 @@ pub struct OwnFrames {
 pub struct OwnFrame {
     /// Index into the network's messages.
     pub message: usize,
-    /// Its E2E counter, `None` when the checksum (or the protection as a whole) is wrong.
+    /// Whether it passes its message's E2E check (checksum, counter range).
+    pub e2e_ok: bool,
+    /// Its E2E counter, `None` when the check failed or the scheme has no counter.
     pub counter: Option<u8>,
     /// SI value per output (`Output::index`); NaN for outputs the frame does not carry.
     values: [f64; OUTPUTS],
@@ -61,6 +65,8 @@ impl OwnFrames {
                 None => messages.push(OwnMessage {
                     index: b.message,
                     message: net.messages[b.message].clone(),
+                    // The map has a scheme for every message it uses.
+                    e2e: map.e2e(b.message).copied().unwrap_or(Scheme::NONE),
                     outputs: vec![(o, b)],
                 }),
             }
@@ -106,9 +112,11 @@ impl OwnFrames {
             .find(|m| (m.message.id, m.message.extended) == key)?;
         let values = &mut self.scratch[..m.message.signals.len()];
         m.message.decode(frame.data(), values).ok()?;
+        let verdict = m.e2e.verify(&m.message, frame.data());
         let mut out = OwnFrame {
             message: m.index,
-            counter: e2e::verify(&m.message, frame.data()).ok(),
+            e2e_ok: verdict.is_ok(),
+            counter: verdict.ok().flatten(),
             values: [f64::NAN; OUTPUTS],
         };
         for (o, b) in &m.outputs {
@@ -121,6 +129,7 @@ impl OwnFrames {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::e2e;
 
     #[test]
     fn our_messages_identifiers_and_values() {
@@ -153,11 +162,13 @@ mod tests {
         let f = CanFrame::new(msg.id, msg.extended, &data[..msg.len]).unwrap();
         let d = own.decode(&f).unwrap();
         assert_eq!(d.counter, Some(7));
+        assert!(d.e2e_ok);
         assert!((d.get(Output::TorqueRequestRl).unwrap() + 123.4).abs() < 0.05);
         assert_eq!(d.get(Output::TorqueRequestFl), None);
         data[1] ^= 0x10;
         let bad = CanFrame::new(msg.id, msg.extended, &data[..msg.len]).unwrap();
-        assert_eq!(own.decode(&bad).unwrap().counter, None, "E2E broken");
+        let broken = own.decode(&bad).unwrap();
+        assert!(!broken.e2e_ok && broken.counter.is_none(), "E2E broken");
         let other = CanFrame::new(0x7FF, false, &[0; 8]).unwrap();
         assert_eq!(own.decode(&other), None);
     }

@@ -46,7 +46,9 @@ impl GatewayStatus {
 
     /// What a decoded `TVGW_STATUS` frame says, when it is E2E valid and carries the state.
     pub fn from_frame(f: &OwnFrame) -> Option<GatewayStatus> {
-        f.counter?;
+        if !f.e2e_ok {
+            return None;
+        }
         let state = f.get(Output::StatusState)?;
         let faults = f.get(Output::StatusFaults).unwrap_or(0.0);
         let get = |o| f.get(o).unwrap_or(f64::NAN);
