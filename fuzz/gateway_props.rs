@@ -879,7 +879,10 @@ impl Rig {
             if s & carried::RANGE != 0 {
                 bits |= status::FAULT_RANGE;
             }
-            if s & carried::BRAKE != 0 {
+            // The brake counts only while the driver's inputs are trusted: a stale, refused
+            // or out-of-range driver-demand message hides it (its message carries nothing
+            // but the driver's inputs).
+            if s & carried::BRAKE != 0 && bits == 0 {
                 bits |= status::FAULT_BRAKE;
             }
             let yaw = s & carried::IMPLAUSIBLE_YAW != 0;

@@ -115,6 +115,7 @@ fn received(period_us: u64, n: u32, p: &SafetyParams) -> (RxCheck, u64) {
         len: 8,
         period_us,
         counter_modulus: Some(16),
+        counter_step: 1,
     });
     let mut t = 1_000_000;
     for k in 0..n {

@@ -45,7 +45,7 @@ use tvgw::gateway::{Bus, Gateway, OwnFrames, TxFrames};
 use tvgw::rt::{Histogram, Percentiles};
 
 use super::args::{ModeArg, NetworkArgs};
-use super::safety_report::SafetyReport;
+use super::safety_report::{self, SafetyReport};
 
 /// When the replay runs its cycles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -344,13 +344,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.log.display()
     );
 
-    let mut out: Box<dyn Write> = match &args.output {
-        Some(p) => Box::new(BufWriter::new(
-            File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
-        )),
-        None if args.safety_report.is_some() => Box::new(io::sink()),
-        None => Box::new(BufWriter::new(io::stdout().lock())),
-    };
+    let mut out = trace_output(&args)?;
     let report = args.safety_report.map(|_| SafetyReport::new(&gw));
     let mut r = Replay {
         gw,
@@ -378,12 +372,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     if let (Some(format), Some(report)) = (args.safety_report, &r.report) {
         let report = report.finish(&args.log.display().to_string(), r.gw.counters());
-        let mut stdout = io::stdout().lock();
-        match format {
-            ReportFormat::Text => write!(stdout, "{report}")?,
-            ReportFormat::Json => writeln!(stdout, "{}", serde_json::to_string(&report)?)?,
-        }
-        stdout.flush()?;
+        print_safety_report(format, &report)?;
     }
     if args.timing {
         eprintln!(
@@ -400,6 +389,29 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Where the trace goes: `--output`, else stdout, or nowhere when stdout carries the safety
+/// report.
+fn trace_output(args: &Args) -> anyhow::Result<Box<dyn Write>> {
+    Ok(match &args.output {
+        Some(p) => Box::new(BufWriter::new(
+            File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None if args.safety_report.is_some() => Box::new(io::sink()),
+        None => Box::new(BufWriter::new(io::stdout().lock())),
+    })
+}
+
+/// The safety report on stdout, as text or one JSON line.
+fn print_safety_report(format: ReportFormat, report: &safety_report::Report) -> anyhow::Result<()> {
+    let mut stdout = io::stdout().lock();
+    match format {
+        ReportFormat::Text => write!(stdout, "{report}")?,
+        ReportFormat::Json => writeln!(stdout, "{}", serde_json::to_string(report)?)?,
+    }
+    stdout.flush()?;
+    Ok(())
 }
 
 /// Print the comparison; whether every recorded torque request was reproduced.

@@ -250,6 +250,25 @@ impl SafetyReport {
 impl fmt::Display for Report {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "safety report: {} ({} cycles)", self.log, self.cycles)?;
+        self.fmt_rx(f)?;
+        self.fmt_tx(f)?;
+        let states: Vec<String> = self
+            .states
+            .iter()
+            .map(|s| format!("{} {:.3} s ({} cycles)", s.state, s.time_s, s.cycles))
+            .collect();
+        writeln!(
+            f,
+            "states: {}; {} transitions",
+            states.join(", "),
+            self.transitions
+        )
+    }
+}
+
+impl Report {
+    /// The receive table: frames per message, refused per reason, and the other frames.
+    fn fmt_rx(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "receive: frames per message, refused per reason")?;
         writeln!(
             f,
@@ -291,7 +310,11 @@ impl fmt::Display for Report {
             "  other frames: {} unknown identifier, {} unused message, {} on our identifiers \
              (another sender), {} error, {} remote",
             o.unknown_id, o.unsubscribed, o.on_our_ids, o.error_frames, o.remote_frames
-        )?;
+        )
+    }
+
+    /// The transmit table: frames per output, limited or blocked, and the guard's rules.
+    fn fmt_tx(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
             "transmit: frames per output, limited or blocked by the guard (of them while ACTIVE)"
@@ -321,17 +344,6 @@ impl fmt::Display for Report {
             f,
             "  guard interventions, cycles (ACTIVE): {}",
             kinds.join(", ")
-        )?;
-        let states: Vec<String> = self
-            .states
-            .iter()
-            .map(|s| format!("{} {:.3} s ({} cycles)", s.state, s.time_s, s.cycles))
-            .collect();
-        writeln!(
-            f,
-            "states: {}; {} transitions",
-            states.join(", "),
-            self.transitions
         )
     }
 }

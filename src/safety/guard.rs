@@ -197,26 +197,7 @@ impl Guard {
             *x = c;
         }
 
-        let dt = if dt_s.is_finite() {
-            dt_s.clamp(0.0, MAX_RATE_DT_S)
-        } else {
-            0.0
-        };
-        let max_step = lim.max_torque_rate_nmps * dt;
-        let largest = t
-            .iter()
-            .zip(self.last.iter())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        if largest > max_step + EPS_NM {
-            let s = if largest > 0.0 {
-                max_step / largest
-            } else {
-                0.0
-            };
-            for (x, last) in t.iter_mut().zip(self.last.iter()) {
-                *x = last + s * (*x - last);
-            }
+        if self.rate_limit(&mut t, dt_s) {
             v |= violation::RATE;
         }
         // Rounding must never push a value past a hard limit.
@@ -226,14 +207,39 @@ impl Guard {
 
         self.count(v);
         self.last = t;
-        let limited = (0..4)
-            .filter(|&k| proposed[k].is_nan() || (t[k] - proposed[k]).abs() > EPS_NM)
-            .fold(0, |m, k| m | 1 << k);
         GuardReport {
             torque_nm: t,
             violations: v,
-            limited,
+            limited: limited_wheels(&proposed, &t),
         }
+    }
+
+    /// Scale the step from the last request down to the rate limit over `dt_s` (clamped to
+    /// `[0, MAX_RATE_DT_S]`, 0 when not finite); whether it had to.
+    fn rate_limit(&self, t: &mut [f64; 4], dt_s: f64) -> bool {
+        let dt = if dt_s.is_finite() {
+            dt_s.clamp(0.0, MAX_RATE_DT_S)
+        } else {
+            0.0
+        };
+        let max_step = self.lim.max_torque_rate_nmps * dt;
+        let largest = t
+            .iter()
+            .zip(self.last.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if largest <= max_step + EPS_NM {
+            return false;
+        }
+        let s = if largest > 0.0 {
+            max_step / largest
+        } else {
+            0.0
+        };
+        for (x, last) in t.iter_mut().zip(self.last.iter()) {
+            *x = last + s * (*x - last);
+        }
+        true
     }
 
     fn count(&mut self, v: u32) {
@@ -288,6 +294,14 @@ impl TxWhitelist {
     pub fn entries(&self) -> &[(u32, bool, usize)] {
         &self.entries[..self.len]
     }
+}
+
+/// The wheels (bit 0 FL .. bit 3 RR) whose request differs from the proposal by more than
+/// `EPS_NM`, or whose proposal was NaN.
+fn limited_wheels(proposed: &[f64; 4], sent: &[f64; 4]) -> u8 {
+    (0..4)
+        .filter(|&k| proposed[k].is_nan() || (sent[k] - proposed[k]).abs() > EPS_NM)
+        .fold(0, |m, k| m | 1 << k)
 }
 
 #[cfg(test)]
