@@ -167,6 +167,63 @@ proptest! {
     }
 }
 
+/// A float signal (32 or 64 bits, either byte order, anywhere it fits) scaled by a power
+/// of two and no offset: binary scaling is exact, so the physical value carries every bit of
+/// the raw float.
+fn float_def() -> impl Strategy<Value = SigDef> {
+    (any::<bool>(), any::<bool>(), any::<u32>(), -4i32..=4).prop_map(|(f64_, motorola, pos, k)| {
+        let (kind, size) = if f64_ {
+            (ValueType::Float64, 64)
+        } else {
+            (ValueType::Float32, 32)
+        };
+        let first = pos % (64 - size + 1);
+        let start = if motorola {
+            8 * (first / 8) + 7 - first % 8
+        } else {
+            first
+        };
+        SigDef {
+            motorola,
+            start,
+            size,
+            kind,
+            factor: 2f64.powi(k),
+            offset: 0.0,
+        }
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    /// The float half of the re-encode property, on every case (the general one meets factor
+    /// 1 and offset 0 about once in 11 000): a decoded float payload re-encodes to the same
+    /// bits; NaN aside, and a 64-bit raw value whose scaling by 2^k leaves the normal range.
+    #[test]
+    fn float_signals_reencode_their_bits(d in float_def(), payload in any::<[u8; 8]>()) {
+        let net = Network::parse(&dbc_for(&d), "prop.dbc").unwrap();
+        let m = &net.messages[0];
+        prop_assert_eq!(m.signals[0].value_type, d.kind);
+        let mut out = [0.0];
+        m.decode(&payload, &mut out).unwrap();
+        let v = out[0];
+        let raw = v / d.factor;
+        let normal = |x: f64| x == 0.0 || x.is_infinite() || (1e-290..1e290).contains(&x.abs());
+        if v.is_nan() || (d.kind == ValueType::Float64 && !(normal(v) && normal(raw))) {
+            return Ok(());
+        }
+        let mut data = [0u8; 8];
+        m.encode(&out, &mut data).unwrap();
+        let mask = bit_mask(&d);
+        prop_assert_eq!(
+            u64::from_le_bytes(data) & mask,
+            u64::from_le_bytes(payload) & mask,
+            "{:?}: {} -> {:?}", d, v, data
+        );
+    }
+}
+
 /// The signal's bits in payload numbering (bit 8i+j = byte i bit j).
 fn bit_mask(d: &SigDef) -> u64 {
     let mut mask = 0u64;

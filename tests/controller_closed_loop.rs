@@ -145,6 +145,9 @@ struct Run {
     final_r: f64,
     final_rd: f64,
     max_solver_rel_err: f64,
+    /// Cycles whose solve was checked against a dense one (the MPC modes only: the
+    /// non-predictive allocation Eq 8 has no iterative or structured solve to check).
+    solver_checks: usize,
 }
 
 /// A step steer: `steer_deg` at the steering wheel from t = 0.5 s, `secs` long.
@@ -167,6 +170,7 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
         final_r: 0.0,
         final_rd: 0.0,
         max_solver_rel_err: 0.0,
+        solver_checks: 0,
     };
     let (mut n_err, mut n_v) = (0usize, 0usize);
     let steps = (secs / ts) as usize;
@@ -208,6 +212,7 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
             }
             let rel = err / x.amax().max(1e-300);
             run.max_solver_rel_err = run.max_solver_rel_err.max(rel);
+            run.solver_checks += 1;
         }
         if mode == Mode::Mpc && k % 25 == 0 && c.mpc_system().n > 0 {
             // The O(N) solve of this real cycle's Eq 19 against a dense Cholesky.
@@ -220,6 +225,7 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
             }
             let rel = err / x.amax().max(1e-300);
             run.max_solver_rel_err = run.max_solver_rel_err.max(rel);
+            run.solver_checks += 1;
         }
         for x in out.torque_nm {
             assert!(x.is_finite() && x.abs() <= vp.motor_max_torque_nm + 1e-9);
@@ -369,6 +375,14 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
         // Torque vectoring redistributes: the sum stays at the driver's zero.
         assert!(run.max_sum_err < 1e-6, "{mode:?}: sum {}", run.max_sum_err);
         assert!(run.peak_rho2 < 1.0, "{mode:?}");
+        // Every 25th cycle of the MPC modes' solves against a dense one: 32 of the 800
+        // cycles (the first one has no system yet).
+        let checks = if mode == Mode::Nonpredictive { 0 } else { 31 };
+        assert!(
+            run.solver_checks >= checks,
+            "{mode:?}: {} checks",
+            run.solver_checks
+        );
         assert!(run.max_solver_rel_err < 1e-9, "{}", run.max_solver_rel_err);
         rms.push(run.rms_yaw_err);
     }

@@ -126,7 +126,11 @@ fn shutdown_fades_out_then_sends_the_even_split() {
     for x in rig.last().torque_nm {
         assert!((x - even).abs() <= 1.0, "{x}");
     }
-    assert_ne!(rig.last().faults & status::FAULT_ALL, u32::MAX);
+    // A controlled stop is not a fault: the state stays ACTIVE and TVGW_STATUS reports
+    // nothing wrong, only the correction is gone.
+    let last = rig.last();
+    assert_eq!((last.state_code, last.faults), (State::Active.code(), 0));
+    assert_eq!(last.report.correction_weight, 0.0);
     rig.assert_limits();
 }
 
