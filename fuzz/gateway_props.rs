@@ -207,6 +207,9 @@ struct Track {
     /// A frame was lost while it was still recovering: its run of good frames starts
     /// again, and so does its window.
     lost_in_recovery: bool,
+    /// [cycle] the first cycle after the recovery window of its last loss of trust (stale,
+    /// refused, lost while recovering): from then on the gateway surely trusts it again.
+    trusted_from: u64,
 }
 
 impl Track {
@@ -435,6 +438,7 @@ impl Rig {
                 refused: 0,
                 quiet_from: 0,
                 lost_in_recovery: false,
+                trusted_from: 0,
             });
             tracked[n_tracked] = m;
             n_tracked += 1;
@@ -863,6 +867,7 @@ impl Rig {
         let cycle = self.cycle;
         let mut quiet_from = self.quiet_from;
         let (mut detect, mut implausible, mut motor) = (0, false, false);
+        let mut recovering = false;
         for k in 0..self.n_tracked {
             let m = self.tracked[k];
             let tr = self.track(m);
@@ -888,9 +893,14 @@ impl Rig {
             let yaw = s & carried::IMPLAUSIBLE_YAW != 0;
             implausible |= s & carried::IMPLAUSIBLE != 0 || (yaw && speed >= yaw_min + 0.3);
             motor |= s & carried::MOTOR_FAULT != 0;
+            let lost = std::mem::take(&mut tr.lost_in_recovery);
+            if bits != 0 || lost {
+                tr.trusted_from = cycle + tr.window;
+            }
+            recovering |= tr.trusted_from > cycle;
             let event = s & (carried::IMPLAUSIBLE | carried::MOTOR_FAULT) != 0
                 || (yaw && speed >= yaw_min - 0.3)
-                || std::mem::take(&mut tr.lost_in_recovery);
+                || lost;
             if bits != 0 || event {
                 tr.quiet_from = cycle + tr.window;
                 quiet_from = quiet_from.max(tr.quiet_from);
@@ -911,8 +921,8 @@ impl Rig {
             quiet_from = u64::MAX;
         }
         // A cross-check is made only on inputs that are valid and in range: the run counts
-        // the cycles with nothing else wrong.
-        self.implausible_run = if implausible && detect == 0 {
+        // the cycles with nothing else wrong and every message surely trusted again.
+        self.implausible_run = if implausible && detect == 0 && !recovering {
             self.implausible_run + 1
         } else {
             0

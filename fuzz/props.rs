@@ -7,7 +7,7 @@ use std::io::Cursor;
 use std::sync::OnceLock;
 
 use tvgw::can::candump::{Reader, Record, MAX_LINE_BYTES};
-use tvgw::can::map::SignalMap;
+use tvgw::can::map::{SignalMap, EMBEDDED_MAP_NAME};
 use tvgw::can::{e2e, Network};
 use tvgw::config::Config;
 use tvgw::control::{Controller, Inputs};
@@ -88,18 +88,36 @@ pub fn dbc_parse(data: &[u8]) {
             let _ = e2e::verify(m, &payload);
         }
     };
-    if let Ok((net, _)) = Network::parse_lenient(&text, "fuzz.dbc") {
-        exercise(&net);
-    }
-    let Ok(net) = Network::parse(&text, "fuzz.dbc") else {
-        return;
+    // Every error and warning names the file it is about.
+    let names_file = |e: &dyn std::fmt::Display| {
+        let e = e.to_string();
+        assert!(e.starts_with("fuzz.dbc: "), "{e}");
     };
+    let lenient = Network::parse_lenient(&text, "fuzz.dbc");
+    match &lenient {
+        Ok((net, warnings)) => {
+            warnings.iter().for_each(|w| names_file(w));
+            exercise(net);
+        }
+        Err(e) => names_file(e),
+    }
+    let net = match Network::parse(&text, "fuzz.dbc") {
+        Ok(net) => net,
+        Err(e) => return names_file(&e),
+    };
+    // What the strict load accepts, the lenient one accepts as it is: no warning, the same
+    // messages.
+    let (lax, warnings) = lenient.expect("the strict load succeeded");
+    assert!(warnings.is_empty(), "{}", warnings[0]);
+    let ids = |n: &Network| n.messages.iter().map(|m| (m.id, m.len)).collect::<Vec<_>>();
+    assert_eq!(ids(&lax), ids(&net));
     for m in &net.messages {
         assert!(m.len <= 8 || m.fd, "{}: len {}", m.name, m.len);
     }
     exercise(&net);
     if let Err(e) = SignalMap::embedded(&net) {
-        assert!(!e.to_string().is_empty());
+        let e = e.to_string();
+        assert!(e.starts_with(EMBEDDED_MAP_NAME), "{e}");
     }
 }
 

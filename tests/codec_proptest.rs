@@ -199,7 +199,8 @@ proptest! {
 
     /// The float half of the re-encode property, on every case (the general one meets factor
     /// 1 and offset 0 about once in 11 000): a decoded float payload re-encodes to the same
-    /// bits; NaN aside, and a 64-bit raw value whose scaling by 2^k leaves the normal range.
+    /// bits; NaN aside, and a 64-bit raw value that is infinite or whose scaling by 2^k
+    /// leaves the normal range (an infinity after scaling may be an overflow).
     #[test]
     fn float_signals_reencode_their_bits(d in float_def(), payload in any::<[u8; 8]>()) {
         let net = Network::parse(&dbc_for(&d), "prop.dbc").unwrap();
@@ -209,7 +210,7 @@ proptest! {
         m.decode(&payload, &mut out).unwrap();
         let v = out[0];
         let raw = v / d.factor;
-        let normal = |x: f64| x == 0.0 || x.is_infinite() || (1e-290..1e290).contains(&x.abs());
+        let normal = |x: f64| x == 0.0 || (1e-290..1e290).contains(&x.abs());
         if v.is_nan() || (d.kind == ValueType::Float64 && !(normal(v) && normal(raw))) {
             return Ok(());
         }
@@ -244,8 +245,8 @@ fn bit_mask(d: &SigDef) -> u64 {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
-    /// A damaged DBC is an error or a network, never a panic; whatever compiles decodes
-    /// arbitrary payloads without panicking.
+    /// A damaged DBC is an error naming the file, or a network, never a panic; whatever
+    /// compiles decodes any payload of its messages' length (and encodes without panicking).
     #[test]
     fn damaged_dbc_never_panics(
         edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..6),
@@ -259,20 +260,30 @@ proptest! {
             bytes[i] = ALPHABET[usize::from(b) % ALPHABET.len()];
         }
         let text = String::from_utf8_lossy(&bytes);
-        if let Ok(net) = Network::parse(&text, "damaged.dbc") {
-            for m in &net.messages {
-                let mut out = vec![0.0; m.signals.len()];
-                let _ = m.decode(&payload[..m.len.min(8)], &mut out);
-                let mut data = [0u8; 8];
-                let _ = m.encode(&out, &mut data);
+        let net = match Network::parse(&text, "damaged.dbc") {
+            Ok(net) => net,
+            Err(e) => {
+                let e = e.to_string();
+                prop_assert!(e.starts_with("damaged.dbc: "), "{}", e);
+                return Ok(());
             }
+        };
+        for m in net.messages.iter().filter(|m| m.len <= 8) {
+            let mut out = vec![0.0; m.signals.len()];
+            let decoded = m.decode(&payload[..m.len], &mut out);
+            prop_assert!(decoded.is_ok(), "{}: {:?}", m.name, decoded);
+            let mut data = [0u8; 8];
+            let _ = m.encode(&out, &mut data);
         }
     }
 
-    /// Any text is a record or an error, never a panic; records print and parse back.
+    /// Any text is a record or an error, never a panic, and the same one with blanks around
+    /// it; records print and parse back.
     #[test]
     fn candump_lines_never_panic(line in "\\PC{0,60}", frame in "[0-9A-Fa-f#R._]{0,30}") {
-        let _ = line.parse::<tvgw::can::candump::Record>();
+        type Rec = tvgw::can::candump::Record;
+        let (bare, padded) = (line.parse::<Rec>(), format!(" \t{line} \t").parse::<Rec>());
+        prop_assert_eq!(bare.as_ref().ok(), padded.as_ref().ok(), "{:?}", line);
         let text = format!("(12.000001) vcan0 {frame}");
         if let Ok(r) = text.parse::<tvgw::can::candump::Record>() {
             let back: tvgw::can::candump::Record = r.to_string().parse().unwrap();
