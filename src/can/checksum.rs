@@ -183,6 +183,16 @@ mod tests {
         }
     }
 
+    /// The tables are built at compile time; built at run time they are the same.
+    #[test]
+    fn tables_built_at_run_time_are_the_same() {
+        use std::hint::black_box;
+        let crc8 = Crc::<8>::new(black_box(0x1D), black_box(0xFF), black_box(0xFF));
+        assert_eq!(crc8.table, CRC8_SAE_J1850.table);
+        let crc16 = Crc::<16>::new(black_box(0x1021), black_box(0xFFFF), black_box(0));
+        assert_eq!(crc16.table, CRC16_CCITT_FALSE.table);
+    }
+
     #[test]
     fn tables_match_the_bitwise_definition() {
         let mut seed = 0x1234_5678u32;

@@ -231,11 +231,8 @@ impl Guard {
         if largest <= max_step + EPS_NM {
             return false;
         }
-        let s = if largest > 0.0 {
-            max_step / largest
-        } else {
-            0.0
-        };
+        // largest > max_step + EPS_NM > 0 here.
+        let s = max_step / largest;
         for (x, last) in t.iter_mut().zip(self.last.iter()) {
             *x = last + s * (*x - last);
         }
@@ -324,6 +321,15 @@ mod tests {
     }
 
     #[test]
+    fn keeps_the_limits_it_was_given() {
+        let p = SafetyParams {
+            max_torque_nm: 321.0,
+            ..lim()
+        };
+        assert_eq!(Guard::new(&p).limits(), &p);
+    }
+
+    #[test]
     fn nominal_proposal_passes_unchanged() {
         let t = [300.0, 100.0, 300.0, 100.0];
         let g = settled(t, 800.0, 20.0);
@@ -396,7 +402,11 @@ mod tests {
                         "{driver} {sign} {k}"
                     );
                     let s: f64 = r.torque_nm.iter().sum();
-                    assert!((s - driver).abs() <= l.sum_tolerance_nm + 1e-6);
+                    // Outside the tolerance the four are shifted equally onto the target.
+                    let err = if ok { l.sum_tolerance_nm } else { 1e-9 };
+                    assert!((s - driver).abs() <= err, "{driver} {sign} {k}: sum {s}");
+                    let shift = r.torque_nm.map(|x| x - per);
+                    assert!(shift.iter().all(|&x| (x - shift[0]).abs() < 1e-9));
                 }
             }
         }
@@ -408,7 +418,8 @@ mod tests {
         for speed in [0.0, 2.0, 5.0, 10.0, 13.0, 20.0, 40.0] {
             let limit = l.lr_diff_limit_nm(speed);
             for sign in [1.0, -1.0] {
-                for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                // Exactly at the limit (a quarter of it is exact in binary) is within it.
+                for (k, ok) in [(1.0 - 1e-6, true), (1.0, true), (1.0 + 1e-3, false)] {
                     let d = sign * k * limit / 4.0; // per wheel: L - R = 4 d
                     let t = [d, -d, d, -d];
                     let mut g = Guard::new(&SafetyParams {
@@ -417,7 +428,10 @@ mod tests {
                     });
                     let r = g.apply(t, 0.0, speed, DT);
                     assert_eq!(r.violations & violation::LR_DIFF == 0, ok, "v{speed} k{k}");
-                    assert!(left_minus_right(&r.torque_nm).abs() <= limit + 1e-6);
+                    // Limited to the limit itself, on the proposal's side: the least change.
+                    let want = if ok { 4.0 * d } else { sign * limit };
+                    let got = left_minus_right(&r.torque_nm);
+                    assert!((got - want).abs() <= 1e-6, "v{speed} k{k}: {got} vs {want}");
                     let s: f64 = r.torque_nm.iter().sum();
                     assert!(s.abs() < 1e-6, "the sum is kept");
                 }
@@ -432,7 +446,8 @@ mod tests {
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut g = settled([250.0; 4], 1000.0, 20.0);
             let r = g.apply([bad, 0.0, 0.0, 0.0], 1000.0, 20.0, DT);
-            assert_ne!(r.violations & violation::NONFINITE, 0);
+            // The even split of the target: nothing else to correct.
+            assert_eq!(r.violations, violation::NONFINITE);
             assert_eq!(r.torque_nm, [250.0; 4]);
             let r = g.apply([0.0; 4], bad, bad, bad);
             assert!(r.torque_nm.iter().all(|x| x.is_finite()));

@@ -253,7 +253,7 @@ mod tests {
     #[test]
     fn every_bad_field_is_named() {
         type Edit = fn(&mut SafetyParams);
-        let cases: [(&str, Edit); 6] = [
+        let cases: [(&str, Edit); 7] = [
             ("safety.stale_after_periods", |p| {
                 p.stale_after_periods = 0.5
             }),
@@ -262,6 +262,7 @@ mod tests {
             ("safety.wheel_spread_rel", |p| p.wheel_spread_rel = -0.1),
             ("safety.lr_diff_min_nm", |p| p.lr_diff_min_nm = 5000.0),
             ("safety.lr_diff_max_nm", |p| p.lr_diff_max_nm = 4500.0),
+            ("safety.counter_score_max", |p| p.counter_score_max = 256),
         ];
         for (field, edit) in cases {
             let mut p = SafetyParams::default();

@@ -247,6 +247,24 @@ mod tests {
         ),
     ];
 
+    /// A motor speed out of range is a range finding only: the motor-against-wheel
+    /// cross-check is not made on it, so the wheels keep their trust.
+    #[test]
+    fn a_motor_speed_out_of_range_is_not_a_wheel_fault() {
+        let l = lim();
+        let mut i = nominal();
+        i.motor_speed_radps[1] = 2.0 * l.wheel_speed_max_radps;
+        let f = check(&i, &l, R);
+        assert_eq!((f.range, f.implausible), (group::MOTOR_SPEED, 0));
+        // In range but far from its wheel, it is a cross-check finding on both.
+        i.motor_speed_radps[1] = 0.5 * l.wheel_speed_max_radps;
+        let f = check(&i, &l, R);
+        assert_eq!(
+            (f.range, f.implausible),
+            (0, group::WHEEL_SPEED | group::MOTOR_SPEED)
+        );
+    }
+
     #[test]
     fn nominal_is_clear() {
         assert!(check(&nominal(), &lim(), R).is_clear());

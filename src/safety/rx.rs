@@ -289,6 +289,24 @@ mod tests {
     }
 
     #[test]
+    fn a_refused_frame_is_not_a_received_one() {
+        let p = lim();
+        let mut rx = RxCheck::new(EXP);
+        assert_eq!((rx.expect(), rx.last_rx_us()), (&EXP, None));
+        let t = good(&mut rx, 1_000, 0, 3);
+        let last = t - EXP.period_us;
+        assert_eq!(rx.last_rx_us(), Some(last));
+        for bad in [FrameCheck::BadLength, FrameCheck::BadChecksum] {
+            assert!(rx.on_frame(t, bad, &p).is_err());
+            assert_eq!(rx.last_rx_us(), Some(last), "{bad:?}");
+        }
+        // A repeated counter is refused too, and leaves the time of the last good frame.
+        let again = FrameCheck::Ok { counter: Some(2) };
+        assert_eq!(rx.on_frame(t, again, &p), Err(RxReject::RepeatedCounter));
+        assert_eq!(rx.last_rx_us(), Some(last));
+    }
+
+    #[test]
     fn needs_a_run_of_good_frames_to_be_trusted() {
         for frames in 1..8 {
             let p = SafetyParams {

@@ -196,9 +196,11 @@ mod tests {
                 State::Degraded,
                 "n {n} just short"
             );
+            assert_eq!(sup.good_cycles(), n - 1);
             assert_eq!(run(&mut sup, In::Good, 1), State::Active, "n {n} reached");
             // A bad cycle within the run restarts it.
             run(&mut sup, In::Degrade, 1);
+            assert_eq!(sup.good_cycles(), 0);
             run(&mut sup, In::Good, n - 1);
             run(&mut sup, In::Degrade, 1);
             assert_eq!(run(&mut sup, In::Good, n - 1), State::Degraded);
