@@ -175,8 +175,12 @@ pub fn frame_decode(data: &[u8]) {
 /// Any bytes through the candump reader: never panics; every non-empty line gives exactly
 /// one item, in order (a bad line never costs a good one): an error naming that line (not
 /// UTF-8, too long, not a candump line), or a record that prints as a line parsing back to
-/// it.
+/// it; the item is what the line gives on its own (a good line is a record wherever it is).
 pub fn candump_lines(data: &[u8]) {
+    let alone = |line: &[u8]| {
+        let text = std::str::from_utf8(line).ok()?;
+        (line.len() <= MAX_LINE_BYTES).then(|| text.parse::<Record>().ok())?
+    };
     let mut lines = data.split(|&b| b == b'\n').enumerate().filter(|(_, l)| {
         l.len() > MAX_LINE_BYTES || std::str::from_utf8(l).map_or(true, |t| !t.trim().is_empty())
     });
@@ -190,11 +194,15 @@ pub fn candump_lines(data: &[u8]) {
                     k + 1,
                     line.len()
                 );
+                assert_eq!(alone(line).as_ref(), Some(&rec), "line {}", k + 1);
                 let text = rec.to_string();
                 let back: Record = text.parse().expect("a printed record parses");
                 assert_eq!(back, rec, "{text}");
             }
-            Err(e) => assert_eq!(e.line(), k + 1, "{e}"),
+            Err(e) => {
+                assert_eq!(e.line(), k + 1, "{e}");
+                assert_eq!(alone(line), None, "a good line lost: {e}");
+            }
         }
     }
     assert!(lines.next().is_none(), "a line without its item");
