@@ -1,6 +1,7 @@
 //! The daemon as a service: SIGTERM in the middle of a maneuver leads through the controlled
 //! stop to the driver's even split; systemd's notify protocol (READY, watchdog pings,
-//! STOPPING); bus-off reports are logged and the daemon keeps running.
+//! STOPPING); bus-off reports are logged and the daemon keeps running. Each run is held to
+//! the timing limits of tests/vcan_support/timing.rs.
 
 mod vcan_support;
 
@@ -12,6 +13,7 @@ use std::time::{Duration, Instant};
 use socketcan::{CanErrorFrame, CanFrame as ScFrame, CanSocket, Socket};
 use tvgw::can::map::{Output, SignalMap};
 use tvgw::can::Network;
+use vcan_support::timing::{self, DaemonTiming};
 use vcan_support::{candump, read_log, tvgw, Proc};
 
 /// [Nm] decoded torque requests of every cycle in a candump log, FL, FR, RL, RR, in order.
@@ -47,11 +49,7 @@ fn torque_cycles(log: &[tvgw::can::candump::Record]) -> Vec<[f64; 4]> {
 
 /// `tvgw run --json-summary` on `iface`, its stdout and stderr in `dir` (run.out, run.err).
 fn spawn_gateway(iface: &str, dir: &Path) -> Proc {
-    Proc::spawn(
-        "run",
-        dir,
-        Command::new(tvgw()).args(["run", "--iface", iface, "--json-summary"]),
-    )
+    Proc::spawn("run", dir, &mut vcan_support::gateway(iface, dir))
 }
 
 /// The daemon's `--json-summary`, from run.out in `dir`.
@@ -59,16 +57,44 @@ fn json_summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(std::fs::read_to_string(dir.join("run.out")).unwrap().trim()).unwrap()
 }
 
+/// The daemon's timing (its summary) and its frames on the bus (the capture) within the
+/// limits; the figures printed.
+fn check_timing(test: &str, summary: &serde_json::Value, capture: &[tvgw::can::candump::Record]) {
+    let daemon = DaemonTiming::from_summary(summary);
+    let own = timing::own_streams(&Network::embedded(), capture);
+    timing::print(test, &daemon, timing::worst(&own));
+    daemon.assert_limits(test);
+    timing::assert_streams(test, &own);
+}
+
+/// Wait (at most 60 s) until the daemon's status frame is on `iface`: it is up and cycling.
+fn wait_for_status(iface: &str) {
+    let net = Network::embedded();
+    let status = net.messages[net.message_by_name("TVGW_STATUS").unwrap()].id;
+    let sock = CanSocket::open(iface).unwrap();
+    sock.set_read_timeout(Duration::from_millis(100)).unwrap();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(60) {
+        if let Ok(ScFrame::Data(f)) = sock.read_frame() {
+            if tvgw::can::socket::raw_id(embedded_can::Frame::id(&f)) == status {
+                return;
+            }
+        }
+    }
+    panic!("no TVGW_STATUS on {iface} within 60 s");
+}
+
 #[test]
 fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
-    let iface = vcan_iface!("sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly");
-    let dir = vcan_support::local_tempdir();
+    let test = "sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly";
+    let iface = vcan_iface!(test);
+    let dir = vcan_support::run_dir(test);
     let (mut cd, cd_path) = candump(&iface, dir.path());
     let mut gw = spawn_gateway(&iface, dir.path());
     let mut sim = Proc::spawn(
         "sim-ecu",
         dir.path(),
-        Command::new(tvgw()).args([
+        vcan_support::equipment(&mut Command::new(tvgw())).args([
             "sim-ecu",
             "--iface",
             &iface,
@@ -97,16 +123,11 @@ fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
             break;
         }
     }
-    let corrected = active.len() > 40;
-    if !corrected {
-        // Only an emulated VM too loaded to keep the gateway's inputs fresh gets here.
-        assert!(
-            vcan_support::emulated(),
-            "the controller never corrected: {}",
-            std::fs::read_to_string(&err_path).unwrap_or_default()
-        );
-        eprintln!("NOTE: no correction seen (emulated VM behind real time): ramp not checked");
-    }
+    assert!(
+        active.len() > 40,
+        "the controller never corrected: {}",
+        std::fs::read_to_string(&err_path).unwrap_or_default()
+    );
     gw.signal(libc::SIGTERM);
     let st = gw.wait(Duration::from_secs(20));
     assert!(st.success(), "tvgw run exit status after SIGTERM: {st}");
@@ -117,7 +138,9 @@ fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
 
     let summary = json_summary(dir.path());
     assert_eq!(summary["shutdown_complete"], true, "{summary}");
-    let cycles = torque_cycles(&read_log(&cd_path));
+    let capture = read_log(&cd_path);
+    check_timing(test, &summary, &capture);
+    let cycles = torque_cycles(&capture);
     let last = *cycles.last().unwrap();
     // No pedal in the step steer: the driver's even split is zero torque on every wheel.
     for t in last {
@@ -125,9 +148,6 @@ fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
             t.abs() <= 1.0,
             "last torque requests {last:?}: not the even split"
         );
-    }
-    if !corrected {
-        return;
     }
     // The correction was ramped out, not cut: some cycle between the last correcting one and
     // the end has a correction smaller than the largest but not yet zero.
@@ -149,8 +169,9 @@ fn sigterm_mid_maneuver_ramps_to_the_even_split_and_exits_cleanly() {
 
 #[test]
 fn systemd_notify_ready_watchdog_and_stopping() {
-    let iface = vcan_iface!("systemd_notify_ready_watchdog_and_stopping");
-    let dir = vcan_support::local_tempdir();
+    let test = "systemd_notify_ready_watchdog_and_stopping";
+    let iface = vcan_iface!(test);
+    let dir = vcan_support::run_dir(test);
     let sock_path = dir.path().join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(100)))
@@ -162,7 +183,11 @@ fn systemd_notify_ready_watchdog_and_stopping() {
         Command::new("sh")
             .args([
                 "-c",
-                &format!("WATCHDOG_PID=$$ exec {} run --iface {iface}", tvgw()),
+                &format!(
+                    "WATCHDOG_PID=$$ exec {} run --iface {iface} --json-summary --config {}",
+                    tvgw(),
+                    vcan_support::deployed_config(dir.path()).display()
+                ),
             ])
             .env("NOTIFY_SOCKET", &sock_path)
             .env("WATCHDOG_USEC", "400000"),
@@ -192,6 +217,9 @@ fn systemd_notify_ready_watchdog_and_stopping() {
     }
     let st = gw.wait(Duration::from_secs(20));
     assert!(st.success(), "{st}");
+    let daemon = DaemonTiming::from_summary(&json_summary(dir.path()));
+    timing::print(test, &daemon, (0, 0));
+    daemon.assert_limits(test);
     let all: Vec<&str> = msgs.iter().map(|(_, m)| m.as_str()).collect();
     let ready = all.iter().position(|m| m.contains("READY=1"));
     let first_ping = all.iter().position(|m| m.contains("WATCHDOG=1"));
@@ -212,11 +240,12 @@ fn systemd_notify_ready_watchdog_and_stopping() {
 
 #[test]
 fn bus_off_is_reported_and_the_daemon_keeps_cycling() {
-    let iface = vcan_iface!("bus_off_is_reported_and_the_daemon_keeps_cycling");
-    let dir = vcan_support::local_tempdir();
+    let test = "bus_off_is_reported_and_the_daemon_keeps_cycling";
+    let iface = vcan_iface!(test);
+    let dir = vcan_support::run_dir(test);
     let (mut cd, cd_path) = candump(&iface, dir.path());
     let mut gw = spawn_gateway(&iface, dir.path());
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_status(&iface);
     // What a CAN controller driver sends when it goes bus-off.
     let raw = CanSocket::open(&iface).unwrap();
     let busoff = CanErrorFrame::new_error(libc::CAN_ERR_BUSOFF, &[]).unwrap();
@@ -232,6 +261,7 @@ fn bus_off_is_reported_and_the_daemon_keeps_cycling() {
     assert!(err.contains("bus-off"), "bus-off not logged: {err}");
     let summary = json_summary(dir.path());
     assert_eq!(summary["counters"]["bus_off"], 1, "{summary}");
+    check_timing(test, &summary, &read_log(&cd_path));
     assert!(
         after > before + 100,
         "the daemon stopped sending after the bus-off report ({before} -> {after} frames)"

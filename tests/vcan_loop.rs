@@ -1,33 +1,21 @@
 //! The whole loop over a real (virtual) CAN interface, as separate processes: `tvgw run`
 //! (recording), `tvgw sim-ecu` (the vehicle), `candump -L` (a third node listening), then
 //! offline checks of what went over the bus against `tvgw simulate` of the same scenario,
-//! `tvgw decode`, the E2E protection of every torque frame, the cycle timing, and
-//! `tvgw replay` of the daemon's own record.
+//! `tvgw decode`, the E2E protection of every frame, the cycle timing, the input-to-torque
+//! latency, and `tvgw replay` of the daemon's own record.
 //!
 //! Tolerances (real time against the deterministic offline run of the same vehicle and
 //! controller): the gateway cycles at its own phase against the plant's 1 ms steps and sees
 //! each frame up to a cycle later than offline, and the sensor noise is drawn at other
 //! instants. In-process on a host (tests/replay_loopback.rs) that moves peak |beta| by
 //! 0.001-0.05 deg and the path by 0.002-0.05 m. Here peak |beta| must agree within 0.5 deg
-//! and the path within 0.3 m; under QEMU TCG (every instruction emulated, the vCPUs
-//! preempted by whatever else the host runs) both processes stall now and then, each stall
-//! delays the torque response, and the path is allowed 1.0 m: what this emulated test
-//! guards there is the real sockets, processes, E2E and replay, while the agreement itself
-//! is pinned by the in-process test.
+//! and the path within 0.3 m.
 //!
-//! Cycle timing: no gap between two consecutive `TVGW_STATUS` frames on the bus may exceed
-//! two periods (10 ms: no cycle missed by more than one period). Under TCG, timer wake-ups
-//! come several milliseconds late at times (1 ms sleeps take about 1.3 ms on an idle host and
-//! much longer on a busy one): there the limit is 30 ms, and fewer than 5 % of the gaps may
-//! exceed 1.5 periods; at least 80 % of the nominal number of torque frames must be sent.
-//!
-//! An emulated run on an overloaded host may not keep real time at all (the vehicle's
-//! clock slipping by seconds, most deadlines missed): each run measures that (more than 5 %
-//! slip or missed deadlines), and then the timing limits are reported instead of asserted,
-//! the path is held to 3 m and the torque frames to 40 % of nominal, with a NOTE in the
-//! output. Everything that does not depend on timing (decode, E2E, counters, the controlled
-//! stop, exact replay, peak |beta|) is asserted in every run; on a native host real time
-//! itself is asserted.
+//! Timing, on every run (tests/vcan_support/timing.rs): no missed deadline, no overrun,
+//! wake-up jitter within its limits, no gap over 1.5 cycle times in any message on the bus,
+//! every counter on the bus in sequence (the vehicle's and the gateway's), one status frame
+//! and four torque frames per cycle the daemon counted, and a vehicle that kept real time
+//! (no plant step slipped).
 
 mod vcan_support;
 
@@ -35,20 +23,17 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use tvgw::can::map::{Output, SignalMap};
-use tvgw::can::{e2e, Network};
-use vcan_support::{candump, emulated, read_log, read_trace, tvgw, Proc};
+use tvgw::can::candump::Record;
+use tvgw::can::Network;
+use vcan_support::timing::{self, DaemonTiming, PERIOD_US};
+use vcan_support::{candump, latency, read_log, read_trace, tvgw, Proc, RunDir};
 
 struct LoopRun {
-    dir: tempfile::TempDir,
+    dir: RunDir,
     candump: std::path::PathBuf,
     record: std::path::PathBuf,
     trace: std::path::PathBuf,
     summary: serde_json::Value,
-    /// The run kept real time: the vehicle's time slipped behind the wall clock by under 5 %
-    /// of the run and the gateway missed under 5 % of its deadlines. Always so on a native
-    /// host; under an overloaded emulator it may not be.
-    real_time: bool,
 }
 
 /// The scenario arguments of both runs. The lane change uses the paper's Table 5 driver
@@ -64,27 +49,22 @@ fn scenario_args(scenario: &str) -> Vec<&str> {
 
 /// Gateway, vehicle and candump on `iface` for `scenario`; the gateway is stopped with
 /// SIGINT once the vehicle is done.
-fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
-    let dir = vcan_support::local_tempdir();
+fn run_loop(test: &str, iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
+    let dir = vcan_support::run_dir(test);
     let (mut cd, cd_path) = candump(iface, dir.path());
     let record = dir.path().join("record.log");
     let trace = dir.path().join("vcan.csv");
     let mut gw = Proc::spawn(
         "run",
         dir.path(),
-        Command::new(tvgw()).args([
-            "run",
-            "--iface",
-            iface,
-            "--record",
-            record.to_str().unwrap(),
-            "--json-summary",
-        ]),
+        vcan_support::gateway(iface, dir.path())
+            .arg("--record")
+            .arg(&record),
     );
     let mut sim = Proc::spawn(
         "sim-ecu",
         dir.path(),
-        Command::new(tvgw())
+        vcan_support::equipment(&mut Command::new(tvgw()))
             .args(["sim-ecu", "--iface", iface])
             .args(scenario_args(scenario))
             .args([
@@ -117,31 +97,18 @@ fn run_loop(iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
     let out = std::fs::read_to_string(dir.path().join("run.out")).unwrap();
     let summary: serde_json::Value =
         serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("summary JSON: {e}: {out}"));
-    let slip_s: f64 = sim_err
-        .split(" s behind the wall clock")
-        .next()
-        .and_then(|h| h.rsplit('(').next())
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or(f64::INFINITY);
-    let cycles = summary["stats"]["cycles"].as_f64().unwrap_or(0.0);
-    let missed = summary["stats"]["missed"].as_f64().unwrap_or(f64::INFINITY);
-    // Under emulation a run counts as real time only if the gateway itself missed under 1 %
-    // of its deadlines (the gap limits below allow no more); a native host gets 5 %.
-    let missed_share = if emulated() { 0.01 } else { 0.05 };
-    let real_time = slip_s < 0.05 * duration_s && missed < missed_share * cycles.max(1.0);
-    eprintln!(
-        "real time kept: {real_time} (vehicle slipped {slip_s:.3} s, gateway missed {missed} of {cycles} deadlines)"
+    // The vehicle kept real time: not one plant step slipped behind the clock.
+    assert_eq!(
+        vcan_support::sim_slipped(&sim_err),
+        0,
+        "the vehicle fell behind real time: {sim_err}"
     );
-    if !emulated() {
-        assert!(real_time, "a native host must keep real time");
-    }
     LoopRun {
         dir,
         candump: cd_path,
         record,
         trace,
         summary,
-        real_time,
     }
 }
 
@@ -199,19 +166,9 @@ fn compare_with_offline(run: &LoopRun, scenario: &str, duration_s: f64) -> (f64,
         (beta_off - beta_rt).abs() < 0.5,
         "peak |beta| offline {beta_off:.3} deg vs vcan {beta_rt:.3} deg"
     );
-    let limit = match (emulated(), run.real_time) {
-        (false, _) => 0.3,
-        (true, true) => 1.0,
-        (true, false) => {
-            eprintln!(
-                "NOTE: the emulated VM did not keep real time; path agreement checked to 3 m only"
-            );
-            3.0
-        }
-    };
     assert!(
-        worst_path < limit,
-        "path differs by {worst_path:.3} m (limit {limit} m)"
+        worst_path < 0.3,
+        "path differs by {worst_path:.3} m (limit 0.3 m)"
     );
     ((beta_off - beta_rt).abs(), worst_path)
 }
@@ -239,115 +196,61 @@ fn check_decode(log: &Path, n_frames: usize) {
     assert_eq!(n, n_frames, "one JSON object per frame");
 }
 
-/// Per torque request message (FL, FR, RL, RR): its name and, in order, the time [us] and E2E
-/// counter of each of its frames in `log`. A frame whose CRC does not verify fails the test.
-fn torque_counters(log: &[tvgw::can::candump::Record]) -> Vec<(String, Vec<(u64, u8)>)> {
-    let net = Network::embedded();
-    let map = SignalMap::embedded(&net).unwrap();
-    [
-        Output::TorqueRequestFl,
-        Output::TorqueRequestFr,
-        Output::TorqueRequestRl,
-        Output::TorqueRequestRr,
-    ]
-    .into_iter()
-    .map(|o| {
-        let msg = &net.messages[map.output(o).message];
-        let counters = log
-            .iter()
-            .filter(|r| r.frame.raw_id() == msg.id)
-            .map(|r| {
-                let c = e2e::verify(msg, r.frame.data())
-                    .unwrap_or_else(|e| panic!("{} at {}: {e}", msg.name, r.t_us));
-                (r.t_us, c)
-            })
-            .collect();
-        (msg.name.clone(), counters)
-    })
-    .collect()
+/// What went over the bus (`log`, the capture) and into the daemon's record, per message.
+struct Bus {
+    /// Every E2E-protected message on the bus, the vehicle's and ours.
+    all: Vec<timing::Stream>,
+    /// Our own messages on the bus.
+    own: Vec<timing::Stream>,
+    /// Our own messages in the record.
+    own_record: Vec<timing::Stream>,
 }
 
-/// Every torque request frame on the bus has a valid CRC and a counter that advances by one;
-/// a larger step is a frame lost on the way to the listener (counted; none allowed on a
-/// native host, at most 0.5 % under emulation, where the VM's softirq can fall behind), a
-/// repeated or backward counter fails. Returns (frames checked, frames lost).
-fn check_torque_e2e(log: &[tvgw::can::candump::Record]) -> (usize, usize) {
-    let (mut checked, mut lost) = (0, 0);
-    for (name, counters) in torque_counters(log) {
-        for w in counters.windows(2) {
-            let ((_, l), (t_us, c)) = (w[0], w[1]);
-            let step = (c + 16 - l) % 16;
-            assert!(
-                (1..=8).contains(&step),
-                "{name} counter {l} -> {c} at {t_us}: repeated or backwards"
-            );
-            lost += usize::from(step - 1);
-        }
-        checked += counters.len();
+fn bus(net: &Network, log: &[Record], record: &[Record]) -> Bus {
+    let all = timing::streams(net, log, &|m| m.counter.is_some());
+    let own = timing::own_streams(net, log);
+    let own_record = timing::own_streams(net, record);
+    Bus {
+        all,
+        own,
+        own_record,
     }
-    let allowed = if emulated() { checked / 200 } else { 0 };
-    assert!(
-        lost <= allowed,
-        "{lost} torque frames lost on the bus (allowed {allowed})"
+}
+
+/// Every frame on the bus: CRC valid, counters in sequence, no gap over 1.5 cycle times; the
+/// daemon's record likewise for its own frames; one status frame and four torque frames per
+/// cycle the daemon counted, at a mean period of 5 ms.
+fn check_bus(test: &str, bus: &Bus, log: &[Record], cycles: u64) {
+    timing::assert_streams(test, &bus.all);
+    timing::assert_streams(&format!("{test} (record)"), &bus.own_record);
+    assert_eq!(
+        bus.own.len(),
+        5,
+        "{test}: four torque requests and the status"
     );
-    (checked, lost)
-}
-
-/// The daemon's own record: every torque frame it sent advances its counter by exactly one.
-fn check_record_counters(record: &Path) {
-    for (name, counters) in torque_counters(&read_log(record)) {
-        for w in counters.windows(2) {
-            let ((_, l), (_, c)) = (w[0], w[1]);
-            assert_eq!(c, e2e::counter_next(l), "{name} counter in the record");
-        }
+    for s in &bus.own {
+        assert_eq!(
+            s.frames as u64, cycles,
+            "{test}: {} frames on the bus",
+            s.name
+        );
     }
-}
-
-/// Gaps between consecutive status frames; returns (max gap [ms], share over 1.5 periods).
-fn check_cycle_timing(log: &[tvgw::can::candump::Record], real_time: bool) -> (f64, f64) {
     let net = Network::embedded();
-    let status = &net.messages[net.message_by_name("TVGW_STATUS").unwrap()];
-    let t: Vec<u64> = log
+    let status_id = net.messages[net.message_by_name("TVGW_STATUS").unwrap()].id;
+    let status: Vec<u64> = log
         .iter()
-        .filter(|r| r.frame.raw_id() == status.id)
+        .filter(|r| r.frame.raw_id() == status_id)
         .map(|r| r.t_us)
         .collect();
-    assert!(t.len() > 100, "only {} status frames", t.len());
-    let gaps: Vec<u64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let max = *gaps.iter().max().unwrap() as f64 / 1000.0;
-    let late = gaps.iter().filter(|&&g| g > 7_500).count() as f64 / gaps.len() as f64;
-    let mean = gaps.iter().sum::<u64>() as f64 / gaps.len() as f64 / 1000.0;
+    let mean = (status[status.len() - 1] - status[0]) as f64 / (status.len() - 1) as f64;
     eprintln!(
-        "status frames: {}, mean gap {mean:.3} ms, max gap {max:.3} ms, gaps over 7.5 ms {:.2} %{}",
-        t.len(),
-        late * 100.0,
-        if emulated() { " (emulated VM)" } else { "" }
+        "{test}: {} status frames, mean period {mean:.1} us",
+        status.len()
     );
-    if emulated() && !real_time {
-        eprintln!(
-            "NOTE: the emulated VM did not keep real time: cycle timing reported, not asserted"
-        );
-        return (max, late);
-    }
-    let mean_tol = if emulated() { 1.0 } else { 0.25 };
-    assert!((mean - 5.0).abs() < mean_tol, "mean period {mean:.3} ms");
-    if emulated() {
-        assert!(
-            max <= 15.0,
-            "a cycle was missed by more than two periods: {max} ms"
-        );
-        assert!(
-            late < 0.02,
-            "{:.2} % of the gaps over 1.5 periods",
-            late * 100.0
-        );
-    } else {
-        assert!(
-            max <= 10.0,
-            "a cycle was missed by more than one period: {max} ms"
-        );
-    }
-    (max, late)
+    assert!(
+        (mean - PERIOD_US as f64).abs() < 10.0,
+        "{test}: mean period {mean:.1} us"
+    );
 }
 
 fn check_replay(run: &LoopRun) {
@@ -371,39 +274,41 @@ fn check_replay(run: &LoopRun) {
     assert!(err.contains(" equal, 0 missing"), "{err}");
 }
 
-fn full_check(iface: &str, scenario: &str, duration_s: f64) {
-    let run = run_loop(iface, scenario, duration_s);
+fn full_check(test: &str, iface: &str, scenario: &str, duration_s: f64) {
+    let run = run_loop(test, iface, scenario, duration_s);
     let s = &run.summary;
+    let log = read_log(&run.candump);
+    let record = read_log(&run.record);
+    let net = Network::embedded();
+    // The figures first, so that a failing run still reports them.
+    let daemon = DaemonTiming::from_summary(s);
+    let bus = bus(&net, &log, &record);
+    timing::print(test, &daemon, timing::worst(&bus.own));
+    let lat = latency::measure(&net, &record, &log);
+    eprintln!("vcan latency: {test}: {}", lat.summary());
+
     assert_eq!(s["shutdown_complete"], true, "{s}");
     assert_eq!(s["counters"]["tx_errors"], 0, "{s}");
+    assert_eq!(s["counters"]["tx_queue_full"], 0, "{s}");
     assert_eq!(s["counters"]["rx_queue_dropped"], 0, "{s}");
+    daemon.assert_limits(test);
+    check_bus(test, &bus, &log, daemon.cycles);
+    latency::assert_fixed_deadline(test, &lat, &daemon);
     compare_with_offline(&run, scenario, duration_s);
-    let log = read_log(&run.candump);
     check_decode(&run.candump, log.len());
-    let (torque, lost) = check_torque_e2e(&log);
-    eprintln!("torque frames on the bus: {torque}, lost {lost}");
-    check_record_counters(&run.record);
-    let share = match (emulated(), run.real_time) {
-        (false, _) => 0.97,
-        (true, true) => 0.8,
-        (true, false) => 0.4,
-    };
-    assert!(
-        torque as f64 >= 4.0 * duration_s / 0.005 * share,
-        "{torque} torque frames"
-    );
-    check_cycle_timing(&log, run.real_time);
     check_replay(&run);
 }
 
 #[test]
 fn step_steer_over_vcan_matches_the_offline_simulation() {
-    let iface = vcan_iface!("step_steer_over_vcan_matches_the_offline_simulation");
-    full_check(&iface, "step-steer", 3.0);
+    let test = "step_steer_over_vcan_matches_the_offline_simulation";
+    let iface = vcan_iface!(test);
+    full_check(test, &iface, "step-steer", 3.0);
 }
 
 #[test]
 fn double_lane_change_over_vcan_matches_the_offline_simulation() {
-    let iface = vcan_iface!("double_lane_change_over_vcan_matches_the_offline_simulation");
-    full_check(&iface, "dlc", 5.0);
+    let test = "double_lane_change_over_vcan_matches_the_offline_simulation";
+    let iface = vcan_iface!(test);
+    full_check(test, &iface, "dlc", 5.0);
 }

@@ -1,5 +1,7 @@
-//! Shared by the vcan integration tests (tests/vcan_*.rs): which interface to use, and the
-//! rule that decides what a test does where SocketCAN is missing.
+//! Shared by the vcan integration tests (tests/vcan_*.rs, tests/*_vcan_*.rs): which interface
+//! to use, the rule that decides what a test does where SocketCAN is missing, the run
+//! directory and the processes; [`timing`] holds the timing limits every test asserts and
+//! [`latency`] the input-to-torque latency measured on the bus.
 //!
 //! The tests need a real CAN interface. `tools/test-all` runs them in a VM (or a network
 //! namespace) that has vcan and sets `TVGW_VCAN` to the interface to use and
@@ -9,6 +11,9 @@
 //! is ever skipped without notice.
 
 #![allow(dead_code)]
+
+pub mod latency;
+pub mod timing;
 
 /// The interface a vcan test uses, or `None` (after saying so) when it cannot run here.
 pub fn iface(test: &str) -> Option<String> {
@@ -78,18 +83,99 @@ pub fn tvgw() -> &'static str {
     path
 }
 
-/// A directory for sockets and logs that is local to the machine running the test (in the
-/// VM, /tmp is the host's over 9p, where Unix sockets do not work).
-pub fn local_tempdir() -> tempfile::TempDir {
-    match Path::new("/dev/shm") {
-        p if p.is_dir() => tempfile::tempdir_in(p).unwrap(),
-        _ => tempfile::tempdir().unwrap(),
+/// The directory of one test's run: sockets, captures, records, traces, process output.
+///
+/// It lives on a tmpfs of the machine running the test (/dev/shm): in the VM, /tmp is the
+/// host's over 9p, where Unix sockets do not work, and under virtual time a process that
+/// writes a file there waits on the host and counts that wait as its own time. When the test
+/// ends (passed or failed) and `TVGW_VCAN_ARTIFACTS` names a directory, the files are copied
+/// into `TVGW_VCAN_ARTIFACTS/<test>/`, off the clock.
+pub struct RunDir {
+    dir: tempfile::TempDir,
+    test: String,
+}
+
+impl RunDir {
+    pub fn path(&self) -> &Path {
+        self.dir.path()
     }
 }
 
-/// Timing is emulated (QEMU TCG): real-time assertions get their documented slack.
-pub fn emulated() -> bool {
-    std::env::var("TVGW_VCAN_ACCEL").is_ok_and(|a| a == "tcg")
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        let Some(out) = std::env::var_os("TVGW_VCAN_ARTIFACTS") else {
+            return;
+        };
+        let dest = Path::new(&out).join(&self.test);
+        let copied = std::fs::create_dir_all(&dest).and_then(|()| {
+            for e in std::fs::read_dir(self.dir.path())? {
+                let e = e?;
+                if e.file_type()?.is_file() {
+                    std::fs::copy(e.path(), dest.join(e.file_name()))?;
+                }
+            }
+            Ok(())
+        });
+        if let Err(e) = copied {
+            eprintln!(
+                "{}: cannot copy the run's files to {}: {e}",
+                self.test,
+                dest.display()
+            );
+        }
+    }
+}
+
+/// A fresh [`RunDir`] for `test`.
+pub fn run_dir(test: &str) -> RunDir {
+    let dir = match Path::new("/dev/shm") {
+        p if p.is_dir() => tempfile::tempdir_in(p).unwrap(),
+        _ => tempfile::tempdir().unwrap(),
+    };
+    RunDir {
+        dir,
+        test: test.to_string(),
+    }
+}
+
+/// The `[gateway]` settings of a deployment with a 5 ms deadline to keep, as
+/// tools/tvgw.service allows them: the cycle thread at SCHED_FIFO, all memory locked.
+pub const DEPLOYED_CONFIG: &str = "[gateway]\nrt_priority = 50\nmlockall = true\n";
+
+/// `tvgw run --iface IFACE --json-summary --config DIR/gateway.toml` ([`DEPLOYED_CONFIG`]):
+/// the daemon under test, configured as deployed. The caller adds what else it needs.
+pub fn gateway(iface: &str, dir: &Path) -> Command {
+    let mut c = Command::new(tvgw());
+    c.args(["run", "--iface", iface, "--json-summary"])
+        .arg("--config")
+        .arg(deployed_config(dir));
+    c
+}
+
+/// [`DEPLOYED_CONFIG`] written to `dir/gateway.toml`.
+pub fn deployed_config(dir: &Path) -> PathBuf {
+    let p = dir.join("gateway.toml");
+    std::fs::write(&p, DEPLOYED_CONFIG).unwrap();
+    p
+}
+
+/// Run `cmd` as test equipment, at the lowest CPU priority (nice 19): the simulated vehicle and
+/// the bus listener stand for other nodes of the network, which on a vehicle have CPUs of
+/// their own. Sharing the VM's one vCPU with the gateway, they must not preempt it; at nice
+/// 19 every wake-up of the gateway's threads preempts them. (They use a small share of the
+/// CPU, so they keep their own timing: the vehicle's slip is asserted to be zero.)
+pub fn equipment(cmd: &mut Command) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: setpriority(2) is async-signal-safe; it runs in the child before exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::setpriority(libc::PRIO_PROCESS, 0, 19) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        })
+    }
 }
 
 /// A child process that is killed (and reaped) if the test ends without waiting for it.
@@ -154,11 +240,11 @@ impl Drop for Proc {
     }
 }
 
-/// `candump -L IFACE > dir/candump.log`, given time to open its socket.
+/// `candump -L IFACE > dir/candump.log`, once it listens.
 pub fn candump(iface: &str, dir: &Path) -> (Proc, PathBuf) {
     let path = dir.join("candump.log");
     let file = File::create(&path).unwrap();
-    let child = Command::new("candump")
+    let child = equipment(&mut Command::new("candump"))
         // A large receive buffer (-r, SO_RCVBUFFORCE as root): a listener that is descheduled
         // for a while must not drop frames, or the counter checks would blame the sender.
         .args(["-L", "-r", "8388608", iface])
@@ -167,14 +253,57 @@ pub fn candump(iface: &str, dir: &Path) -> (Proc, PathBuf) {
         .stderr(Stdio::null())
         .spawn()
         .expect("candump (can-utils) must be installed for the vcan tests");
-    std::thread::sleep(Duration::from_millis(if emulated() { 800 } else { 200 }));
-    (
-        Proc {
-            name: "candump".into(),
-            child: Some(child),
-        },
-        path,
-    )
+    let p = Proc {
+        name: "candump".into(),
+        child: Some(child),
+    };
+    wait_listening(&p);
+    (p, path)
+}
+
+/// Wait until `p` has a socket open and sleeps (candump in its select loop). A fixed delay
+/// would not do: under virtual time the guest's clock runs on while a process loads from
+/// the host.
+fn wait_listening(p: &Proc) {
+    let pid = p.pid();
+    let start = Instant::now();
+    loop {
+        let has_socket = std::fs::read_dir(format!("/proc/{pid}/fd"))
+            .map(|d| {
+                d.flatten().any(|e| {
+                    std::fs::read_link(e.path())
+                        .is_ok_and(|l| l.to_string_lossy().starts_with("socket:"))
+                })
+            })
+            .unwrap_or(false);
+        let sleeping = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|s| {
+                s.rsplit(')')
+                    .next()
+                    .map(|r| r.trim_start().starts_with('S'))
+            })
+            .unwrap_or(false);
+        if has_socket && sleeping {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "{} never started listening",
+            p.name
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Plant steps that `tvgw sim-ecu` let slip behind the clock, from its summary on stderr.
+pub fn sim_slipped(sim_err: &str) -> u64 {
+    sim_err
+        .split("slipped ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no slip figure in the sim-ecu summary: {sim_err}"))
 }
 
 /// Every record of a candump -L log; a malformed line fails the test.
