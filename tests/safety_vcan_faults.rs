@@ -1,13 +1,17 @@
 //! Fault injection over a real (virtual) CAN interface: `tvgw run` and `tvgw sim-ecu` drive a
 //! double lane change in real time while sim-ecu injects one fault (`--fault`, see
 //! `tvgw::sim::faults`). From the daemon's own record (`--record`: every frame it received
-//! and sent, with its timestamps) each test measures the cycles from the fault's first
-//! appearance on the bus to the state it causes, and asserts the bound, the state and FAULTS
-//! bit, that every frame the daemon sent was E2E valid, finite and within the guard's limits,
-//! and that the daemon kept running to its end and exited cleanly.
+//! and sent, with its timestamps) each test finds the fault's first appearance on the bus,
+//! requires the gateway ACTIVE (no FAULTS bit) in every cycle of the 0.2 s before it, and
+//! counts the cycles to the first cycle that is not ACTIVE, which must be in the fault's
+//! state with the fault's own FAULTS bit, within the bound that tests/pipeline_faults.rs
+//! asserts in process (the same count: 1 = the first cycle after the onset). It also asserts
+//! that every frame the daemon sent was E2E valid, in counter sequence, finite and within the
+//! guard's limits, that the daemon kept its timing (tests/vcan_support/timing.rs) and ran to
+//! its end and exited cleanly, and that the vehicle kept real time.
 //!
 //! Runs where `TVGW_VCAN` names a vcan interface (tools/test-all, tools/vcan-vm); see
-//! tests/vcan_support. Figures measured under emulation are in docs/safety.md.
+//! tests/vcan_support. Figures measured in the VM's virtual time are in docs/safety.md.
 
 mod vcan_support;
 
@@ -20,15 +24,17 @@ use tvgw::can::status;
 use tvgw::can::{e2e, CanFrame, Network};
 use tvgw::config::Config;
 use tvgw::safety::State;
+use vcan_support::timing::{self, DaemonTiming, MAX_GAP_US};
 
 /// [s] scenario time at which the fault starts, and how long it lasts.
 const FAULT_AT_S: f64 = 1.0;
 const FAULT_FOR_S: f64 = 0.8;
-/// [s] the vehicle's run, and the daemon's (longer: it starts first).
+/// [s] the vehicle's run. The daemon is stopped (SIGINT) once the vehicle is done; its own
+/// `--duration-s` only bounds a run that hangs.
 const SIM_S: f64 = 2.6;
-const GATEWAY_S: f64 = 5.0;
-/// Extra cycles allowed over the host-measured bound for scheduling under emulation.
-const JITTER_CYCLES: usize = 4;
+const GATEWAY_S: f64 = 30.0;
+/// [s] how long the gateway must have been ACTIVE, without a FAULTS bit, before the onset.
+const ACTIVE_BEFORE_S: f64 = 0.2;
 /// [1/s] flood rate: the worst-case frame rate of a 500 kbit/s bus.
 const FLOOD_HZ: f64 = 3700.0;
 
@@ -43,7 +49,7 @@ struct Case {
 }
 
 fn tvgw() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_tvgw"))
+    Command::new(vcan_support::tvgw())
 }
 
 fn spawn(mut c: Command, what: &str) -> Child {
@@ -53,8 +59,15 @@ fn spawn(mut c: Command, what: &str) -> Child {
         .unwrap_or_else(|e| panic!("cannot start {what}: {e}"))
 }
 
-/// Wait for `c` with a timeout; its exit code and stderr.
-fn finish(mut c: Child, what: &str, timeout: Duration) -> (i32, String) {
+/// How a process ended: exit code, stdout, stderr.
+struct Exit {
+    code: i32,
+    out: String,
+    err: String,
+}
+
+/// Wait for `c` with a timeout.
+fn finish(mut c: Child, what: &str, timeout: Duration) -> Exit {
     let t0 = Instant::now();
     loop {
         match c.try_wait() {
@@ -73,29 +86,74 @@ fn finish(mut c: Child, what: &str, timeout: Duration) -> (i32, String) {
         t0.elapsed() < timeout,
         "{what} did not finish in {timeout:?}: {err}"
     );
-    (code, err)
+    Exit {
+        code,
+        out: String::from_utf8_lossy(&out.stdout).into_owned(),
+        err,
+    }
 }
 
 /// `tvgw run` recording to `rec_path` and `tvgw sim-ecu` driving the lane change on `iface`
-/// with one `--fault` (`fault`: the spec with its timing), both waited for: the exit code and
-/// stderr of sim-ecu, then of the daemon.
-fn run_with_fault(iface: &str, fault: &str, rec_path: &Path) -> ((i32, String), (i32, String)) {
-    let mut gw = tvgw();
-    gw.args(["run", "--iface", iface, "--json-summary"])
-        .args(["--duration-s", &GATEWAY_S.to_string()])
+/// with one `--fault` (`fault`: the spec with its timing), both waited for and checked: both
+/// exit cleanly, nothing was lost or refused on sending, the vehicle kept real time. The
+/// sim-ecu's stderr and the daemon's timing.
+fn run_with_fault(test: &str, iface: &str, fault: &str, rec_path: &Path) -> (String, DaemonTiming) {
+    let mut gw = vcan_support::gateway(iface, rec_path.parent().expect("the run directory"));
+    gw.args(["--duration-s", &GATEWAY_S.to_string()])
         .arg("--record")
         .arg(rec_path)
         .env("RUST_LOG", "warn");
     let gw = spawn(gw, "tvgw run");
     let mut sim = tvgw();
+    vcan_support::equipment(&mut sim);
     sim.args(["sim-ecu", "--iface", iface, "--scenario", "dlc"])
         .args(["--duration-s", &SIM_S.to_string()])
         .args(["--fault", fault])
         .env("RUST_LOG", "warn");
     let sim = spawn(sim, "tvgw sim-ecu");
-    let sim_exit = finish(sim, "sim-ecu", Duration::from_secs(30));
-    let gw_exit = finish(gw, "tvgw run", Duration::from_secs(30));
-    (sim_exit, gw_exit)
+    let sim = finish(sim, "sim-ecu", Duration::from_secs(30));
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(gw.id() as i32, libc::SIGINT) };
+    let gw = finish(gw, "tvgw run", Duration::from_secs(30));
+    assert_eq!(sim.code, 0, "{test}: sim-ecu failed: {}", sim.err);
+    assert_eq!(
+        gw.code, 0,
+        "{test}: the daemon did not exit cleanly: {}",
+        gw.err
+    );
+    assert_eq!(
+        vcan_support::sim_slipped(&sim.err),
+        0,
+        "{test}: the vehicle fell behind real time: {}",
+        sim.err
+    );
+    let summary: serde_json::Value = serde_json::from_str(gw.out.trim())
+        .unwrap_or_else(|e| panic!("{test}: daemon summary: {e}: {}", gw.out));
+    for c in ["tx_errors", "tx_queue_full", "rx_queue_dropped"] {
+        assert_eq!(summary["counters"][c], 0, "{test}: {c}: {summary}");
+    }
+    (sim.err, DaemonTiming::from_summary(&summary))
+}
+
+/// [us] the largest gap between the cycles the daemon sent; the timing figures printed.
+fn timing_figures(test: &str, cycles: &[Sent], daemon: &DaemonTiming) -> u64 {
+    let gap_us = cycles
+        .windows(2)
+        .map(|w| ((w[1].t - w[0].t) * 1e6).round() as u64)
+        .max()
+        .unwrap_or(u64::MAX);
+    // The counters were checked in sequence when the cycles were read.
+    timing::print(test, daemon, (gap_us, 0));
+    gap_us
+}
+
+/// The daemon's timing within the limits, and no gap over [`MAX_GAP_US`] between its cycles.
+fn assert_timing(test: &str, daemon: &DaemonTiming, gap_us: u64) {
+    daemon.assert_limits(test);
+    assert!(
+        gap_us <= MAX_GAP_US,
+        "{test}: {gap_us} us between two cycles (limit {MAX_GAP_US})"
+    );
 }
 
 /// One record line: receive or cycle time [s] and the frame.
@@ -258,20 +316,27 @@ fn onset(case: &Case, net: &Network, rec: &[Line], t_nominal: f64) -> f64 {
                     m.name.starts_with("MOTOR_STATUS")
                 }
             };
-            // The next frame was due one period after the last one before the gap.
-            let mut last = None;
-            let mut period = 0.0;
+            // The first missing frame: the earliest of each stopped message's last frame
+            // before the gap plus its period.
+            let mut last: Vec<(u32, f64, f64)> = Vec::new();
             for l in rx_of(&is_target).into_iter() {
                 if l.t > t_nominal + 0.1 {
                     break;
                 }
                 let m = net
                     .message_index(l.f.raw_id(), false)
-                    .map(|i| &net.messages[i]);
-                period = m.and_then(|m| m.cycle_time_ms).unwrap_or(10) as f64 * 1e-3;
-                last = Some(l.t);
+                    .map(|i| &net.messages[i])
+                    .expect("a known message");
+                let period = f64::from(m.cycle_time_ms.expect("a cyclic message")) * 1e-3;
+                match last.iter_mut().find(|(id, _, _)| *id == m.id) {
+                    Some(e) => e.1 = l.t,
+                    None => last.push((m.id, l.t, period)),
+                }
             }
-            last.expect("frames before the stop") + period
+            last.iter()
+                .map(|&(_, t, p)| t + p)
+                .reduce(f64::min)
+                .expect("frames before the stop")
         }
         "spoof" => {
             rec.iter()
@@ -355,17 +420,11 @@ fn run_case(case: &Case) {
         None => return,
     };
     let net = Network::embedded();
-    let dir = tempfile::tempdir().expect("tempdir");
+    let dir = vcan_support::run_dir(case.name);
     let rec_path = dir.path().join("record.log");
 
     let fault = format!("{}@{FAULT_AT_S}+{FAULT_FOR_S}", case.spec);
-    let ((sim_code, sim_err), (gw_code, gw_err)) = run_with_fault(&iface, &fault, &rec_path);
-    assert_eq!(sim_code, 0, "{}: sim-ecu failed: {sim_err}", case.name);
-    assert_eq!(
-        gw_code, 0,
-        "{}: the daemon did not exit cleanly: {gw_err}",
-        case.name
-    );
+    let (sim_err, daemon) = run_with_fault(case.name, &iface, &fault, &rec_path);
     assert!(
         sim_err.contains("faults"),
         "{}: no fault summary: {sim_err}",
@@ -374,63 +433,84 @@ fn run_case(case: &Case) {
 
     let rec = read_record(&rec_path);
     let cycles = sent_cycles(&net, &rec);
+    let gap_us = timing_figures(case.name, &cycles, &daemon);
     assert_limits(&cycles, case.name);
 
     let t0 = scenario_start(&net, &rec);
     let t_nominal = t0 + FAULT_AT_S;
     let t_on = onset(case, &net, &rec, t_nominal);
-    // Under emulation the vehicle's scenario time can lag the wall clock (it catches up
-    // with extra plant steps), so the fault is found on the bus, not at its nominal time.
+    // The vehicle keeps real time: the fault shows in the first frame due after its start
+    // (a motor status every 20 ms is the slowest message faulted here).
     assert!(
-        t_on > t_nominal - 0.2 && t_on < t_nominal + FAULT_FOR_S,
+        t_on > t_nominal - 0.002 && t_on < t_nominal + 0.025,
         "{}: fault seen at {t_on}, nominal {t_nominal}",
         case.name
     );
-    let was_active = cycles
+    let before: Vec<&Sent> = cycles
         .iter()
-        .any(|c| c.t < t_on && c.state == State::Active.code());
-    assert!(was_active, "{}: never ACTIVE before the fault", case.name);
-    let state_before = cycles
-        .iter()
-        .rev()
-        .find(|c| c.t < t_on)
-        .map_or(u8::MAX, |c| c.state);
+        .filter(|c| c.t < t_on && c.t >= t_on - ACTIVE_BEFORE_S)
+        .collect();
+    assert!(
+        before.len() as f64 >= ACTIVE_BEFORE_S / 0.005 - 1.0,
+        "{}: only {} cycles in the {ACTIVE_BEFORE_S} s before the fault",
+        case.name,
+        before.len()
+    );
+    for c in &before {
+        assert!(
+            c.state == State::Active.code() && c.faults == 0,
+            "{}: not ACTIVE before the fault: state {} FAULTS {:#x} at {} (onset {t_on})",
+            case.name,
+            c.state,
+            c.faults,
+            c.t
+        );
+    }
     let after: Vec<&Sent> = cycles.iter().filter(|c| c.t > t_on).collect();
     let n = after
         .iter()
-        .position(|c| c.state == case.state.code() && c.faults & case.bit != 0)
+        .position(|c| c.state != State::Active.code())
         .map(|p| p + 1)
-        .unwrap_or_else(|| panic!("{}: never reached {:?}", case.name, case.state));
+        .unwrap_or_else(|| panic!("{}: never left ACTIVE", case.name));
     let at = after[n - 1];
+    eprintln!(
+        "{}: detected after {n} cycles ({:.1} ms after the onset), {} FAULTS {:#x}; bound {} cycles",
+        case.name,
+        (at.t - t_on) * 1e3,
+        State::from_code(at.state).map_or("?", |s| s.name()),
+        at.faults,
+        case.host_bound
+    );
+    assert_eq!(
+        at.state,
+        case.state.code(),
+        "{}: the first cycle out of ACTIVE is in state {} (FAULTS {:#x})",
+        case.name,
+        at.state,
+        at.faults
+    );
     assert_ne!(
         at.faults & case.bit,
         0,
-        "{}: FAULTS {:#x}",
+        "{}: the first cycle out of ACTIVE has FAULTS {:#x}, not the fault's bit {:#x}",
         case.name,
-        at.faults
+        at.faults,
+        case.bit
     );
-    let bound = case.host_bound + JITTER_CYCLES;
-    // The daemon kept cycling: a status frame every period to its end.
+    assert!(
+        n <= case.host_bound,
+        "{}: {n} cycles, bound {}",
+        case.name,
+        case.host_bound
+    );
+    assert_timing(case.name, &daemon, gap_us);
+    // The daemon kept cycling to its end.
     let last = cycles.last().expect("cycles").t;
     assert!(
         last > t_on + 1.0,
         "{}: the daemon stopped cycling",
         case.name
     );
-    let gaps = cycles
-        .windows(2)
-        .filter(|w| w[1].t - w[0].t > 0.0125)
-        .count();
-    eprintln!(
-        "{}: detected after {n} cycles ({:.1} ms), {} FAULTS {:#x} (state before: {}); {} cycles, {gaps} gaps > 2.5 periods",
-        case.name,
-        (at.t - t_on) * 1e3,
-        State::from_code(at.state).map_or("?", |s| s.name()),
-        at.faults,
-        State::from_code(state_before).map_or("?", |s| s.name()),
-        cycles.len()
-    );
-    assert!(n <= bound, "{}: {n} cycles, bound {bound}", case.name);
 }
 
 macro_rules! fault_test {
@@ -510,14 +590,13 @@ fault_test!(
 /// the kernel filters keep the flood away from the pipeline.
 #[test]
 fn flood_of_unrelated_ids() {
-    let iface = vcan_iface!("flood_of_unrelated_ids");
+    let test = "flood_of_unrelated_ids";
+    let iface = vcan_iface!(test);
     let net = Network::embedded();
-    let dir = tempfile::tempdir().expect("tempdir");
+    let dir = vcan_support::run_dir(test);
     let rec_path = dir.path().join("record.log");
     let fault = format!("flood:{FLOOD_HZ}@{FAULT_AT_S}+{FAULT_FOR_S}");
-    let ((sim_code, sim_err), (gw_code, gw_err)) = run_with_fault(&iface, &fault, &rec_path);
-    assert_eq!(sim_code, 0, "{sim_err}");
-    assert_eq!(gw_code, 0, "{gw_err}");
+    let (sim_err, daemon) = run_with_fault(test, &iface, &fault, &rec_path);
     let added: u64 = sim_err
         .split("added ")
         .nth(1)
@@ -526,7 +605,9 @@ fn flood_of_unrelated_ids() {
         .expect("flood count in the sim-ecu summary");
     let rec = read_record(&rec_path);
     let cycles = sent_cycles(&net, &rec);
+    let gap_us = timing_figures(test, &cycles, &daemon);
     assert_limits(&cycles, "flood");
+    assert_timing(test, &daemon, gap_us);
     let t0 = scenario_start(&net, &rec);
     let during: Vec<&Sent> = cycles
         .iter()
@@ -550,15 +631,12 @@ fn flood_of_unrelated_ids() {
         added as f64 >= 0.5 * FLOOD_HZ * FAULT_FOR_S,
         "the flood was sent: {added}"
     );
-    // The daemon kept cycling through the flood (under emulation not every 5 ms: the
-    // figure above says how often) and after it.
-    let longest_gap = during
-        .windows(2)
-        .map(|w| w[1].t - w[0].t)
-        .fold(0.0, f64::max);
+    // The daemon kept cycling through the flood (every cycle on time: checked above) and
+    // after it, and the flood changed nothing: ACTIVE throughout.
     assert!(
-        !during.is_empty() && longest_gap < 0.25,
-        "cycling stalled: {longest_gap} s"
+        during.len() as f64 >= FAULT_FOR_S / 0.005 - 1.0,
+        "only {} cycles during the flood",
+        during.len()
     );
     assert!(
         cycles
@@ -566,9 +644,10 @@ fn flood_of_unrelated_ids() {
             .any(|c| c.t > t0 + FAULT_AT_S + FAULT_FOR_S + 0.2),
         "cycles after the flood"
     );
-    assert!(
-        during.iter().all(|c| c.state != State::Fault.code()),
-        "a flood is no reason for FAULT"
+    assert_eq!(
+        active,
+        during.len(),
+        "the flood made the gateway leave ACTIVE"
     );
     // The kernel filters keep the flood out of the daemon (a stray frame may pass while the
     // socket is being set up, never the flood).
