@@ -4,7 +4,7 @@
 //! and sent, with its timestamps) each test finds the fault's first appearance on the bus,
 //! requires the gateway ACTIVE (no FAULTS bit) in every cycle of the 0.2 s before it, and
 //! counts the cycles to the first cycle that is not ACTIVE, which must be in the fault's
-//! state with the fault's own FAULTS bit, within the bound that tests/pipeline_faults.rs
+//! state with the fault's own FAULTS bit, within the bound that tests/gateway_faults.rs
 //! asserts in process (the same count: 1 = the first cycle after the onset). It also asserts
 //! that every frame the daemon sent was E2E valid, in counter sequence, finite and within the
 //! guard's limits, that the daemon kept its timing (tests/vcan_support/timing.rs) and ran to

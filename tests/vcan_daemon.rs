@@ -76,7 +76,7 @@ fn wait_for_status(iface: &str) {
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(60) {
         if let Ok(ScFrame::Data(f)) = sock.read_frame() {
-            if tvgw::can::socket::raw_id(embedded_can::Frame::id(&f)) == status {
+            if tvgw::can::frame::raw_id(embedded_can::Frame::id(&f)) == status {
                 return;
             }
         }

@@ -198,6 +198,9 @@ fn a_full_transmit_queue_is_enobufs_and_is_counted() {
             Err(e) => panic!("unexpected send error: {e}"),
         }
     }
+    // The sends alone: the `tc` process started below is no part of them (under virtual time
+    // its start, loaded from the host, can take seconds of the guest's clock).
+    let sending = start.elapsed();
     tc(&["qdisc", "del", "dev", &iface, "root"]);
     let c = tx.counters().snapshot();
     assert!(full > 100, "only {full} of 200 sends found the queue full");
@@ -205,7 +208,7 @@ fn a_full_transmit_queue_is_enobufs_and_is_counted() {
     assert_eq!(c.tx_frames + c.tx_queue_full, 200);
     assert_eq!(c.tx_errors, 0);
     assert!(
-        start.elapsed() < Duration::from_secs(2),
-        "sends must not block"
+        sending < Duration::from_millis(100),
+        "200 sends took {sending:?}: sends must not block"
     );
 }

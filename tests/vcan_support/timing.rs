@@ -24,9 +24,9 @@ pub const PERIOD_US: u64 = 5_000;
 /// [us] the longest gap allowed between two frames of one message the gateway sends.
 pub const MAX_GAP_US: u64 = PERIOD_US * 3 / 2;
 /// [us] wake-up jitter (lateness of the cycle thread behind its deadline), 99th percentile.
-pub const JITTER_P99_US: u64 = 200;
+pub const JITTER_P99_US: u64 = 50;
 /// [us] wake-up jitter, largest.
-pub const JITTER_MAX_US: u64 = 1_000;
+pub const JITTER_MAX_US: u64 = 250;
 
 /// p50, p99 and max [us] of a latency figure.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
