@@ -28,6 +28,13 @@ pub const JITTER_P99_US: u64 = 50;
 /// [us] wake-up jitter, largest.
 pub const JITTER_MAX_US: u64 = 250;
 
+/// The whole number `key` of a JSON object from the daemon's summary.
+fn figure(v: &serde_json::Value, key: &str) -> u64 {
+    v[key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("summary figure {key} missing in {v}"))
+}
+
 /// p50, p99 and max [us] of a latency figure.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Percentiles {
@@ -39,14 +46,10 @@ pub struct Percentiles {
 impl Percentiles {
     /// From the daemon's JSON summary (`{"p50_us":..,"p99_us":..,"max_us":..}`).
     fn from_json(v: &serde_json::Value) -> Percentiles {
-        let f = |k: &str| {
-            v[k].as_u64()
-                .unwrap_or_else(|| panic!("summary figure {k} missing in {v}"))
-        };
         Percentiles {
-            p50: f("p50_us"),
-            p99: f("p99_us"),
-            max: f("max_us"),
+            p50: figure(v, "p50_us"),
+            p99: figure(v, "p99_us"),
+            max: figure(v, "max_us"),
         }
     }
 
@@ -87,14 +90,10 @@ pub struct DaemonTiming {
 impl DaemonTiming {
     pub fn from_summary(summary: &serde_json::Value) -> DaemonTiming {
         let s = &summary["stats"];
-        let n = |k: &str| {
-            s[k].as_u64()
-                .unwrap_or_else(|| panic!("summary figure {k} missing in {summary}"))
-        };
         DaemonTiming {
-            cycles: n("cycles"),
-            missed: n("missed"),
-            overruns: n("overruns"),
+            cycles: figure(s, "cycles"),
+            missed: figure(s, "missed"),
+            overruns: figure(s, "overruns"),
             jitter: Percentiles::from_json(&s["jitter"]),
             compute: Percentiles::from_json(&s["compute"]),
             input_to_tx: Percentiles::from_json(&s["input_to_tx"]),
