@@ -3,9 +3,10 @@
 //!
 //! Where the tests run in `tools/vcan-vm` (virtual time: one vCPU, 1 ns per emulated
 //! instruction, idle time skipped) the guest's clock does not follow the host's load, so
-//! these limits hold whatever else the host runs. They were set from 20 runs of the vcan suite
-//! each, on a quiet and on a loaded host (the figures are in docs/gateway.md, "Timing in the
-//! VM"):
+//! these limits hold whatever else the host runs. They were set from 23 runs of the whole vcan
+//! suite while other work loaded the host's two cores (load average 7-16), in which the worst
+//! of any test was a wake-up jitter p99 of 9 us and max of 12 us, and a largest gap between
+//! two of the gateway's frames of 5.04 ms (docs/gateway.md, "Timing in the VM"):
 //!
 //! - no missed deadline and no overrun (the cycle's frames leave before the next deadline);
 //! - no gap over 1.5 periods between two frames of any message the gateway sends (or, where
@@ -26,7 +27,7 @@ pub const MAX_GAP_US: u64 = PERIOD_US * 3 / 2;
 /// [us] wake-up jitter (lateness of the cycle thread behind its deadline), 99th percentile.
 pub const JITTER_P99_US: u64 = 50;
 /// [us] wake-up jitter, largest.
-pub const JITTER_MAX_US: u64 = 250;
+pub const JITTER_MAX_US: u64 = 100;
 
 /// The whole number `key` of a JSON object from the daemon's summary.
 fn figure(v: &serde_json::Value, key: &str) -> u64 {
