@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use crate::can::dbc::DbcWarning;
 use crate::can::map::{MapError, SignalMap};
 use crate::can::{DbcError, Network};
 use crate::control::ControllerParams;
@@ -115,22 +116,40 @@ impl Config {
     }
 }
 
-/// The DBC file at `path` read, parsed and compiled, or the embedded network without one.
-/// DBC files are often Windows-1252: ASCII is kept and anything else replaced.
+/// The DBC file at `path` read, parsed and compiled strictly, or the embedded network without
+/// one. DBC files are often Windows-1252: ASCII is kept and anything else replaced.
 pub fn load_dbc(path: Option<&Path>) -> Result<Network, DbcError> {
     let Some(path) = path else {
         return Ok(Network::embedded());
     };
+    let (text, file) = read_dbc(path)?;
+    Network::parse(&text, &file)
+}
+
+/// The DBC file at `path` compiled leniently (`tvgw decode`, `tvgw dbc`): a message it cannot
+/// compile is skipped, and named in the warnings ([`Network::parse_lenient`]).
+pub fn load_dbc_lenient(path: &Path) -> Result<(Network, Vec<DbcWarning>), DbcError> {
+    let (text, file) = read_dbc(path)?;
+    Network::parse_lenient(&text, &file)
+}
+
+/// A DBC file's text (lossy UTF-8) and its name for errors.
+fn read_dbc(path: &Path) -> Result<(String, String), DbcError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|error| DbcError::Io {
         file: file.clone(),
         error,
     })?;
-    Network::parse(&String::from_utf8_lossy(&bytes), &file)
+    Ok((String::from_utf8_lossy(&bytes).into_owned(), file))
 }
 
-/// The signal map file at `path`, or the embedded map without one, checked against `net`.
-pub fn load_map(path: Option<&Path>, net: &Network) -> Result<SignalMap, MapError> {
+/// The signal map file at `path`, or the embedded map without one, checked against `net` for
+/// a vehicle whose wheels roll on `wheel_radius_m` [m] (wheel speeds in km/h, mph or m/s).
+pub fn load_map(
+    path: Option<&Path>,
+    net: &Network,
+    wheel_radius_m: f64,
+) -> Result<SignalMap, MapError> {
     let Some(path) = path else {
         return SignalMap::embedded(net);
     };
@@ -139,7 +158,7 @@ pub fn load_map(path: Option<&Path>, net: &Network) -> Result<SignalMap, MapErro
         file: file.clone(),
         error,
     })?;
-    SignalMap::parse(&text, &file, net)
+    SignalMap::parse_for_vehicle(&text, &file, net, wheel_radius_m)
 }
 
 /// A network or a map that could not be loaded.
@@ -155,9 +174,10 @@ pub enum NetworkError {
 pub fn load_network(
     dbc: Option<&Path>,
     map: Option<&Path>,
+    wheel_radius_m: f64,
 ) -> Result<(Network, SignalMap), NetworkError> {
     let net = load_dbc(dbc)?;
-    let map = load_map(map, &net)?;
+    let map = load_map(map, &net, wheel_radius_m)?;
     Ok((net, map))
 }
 
@@ -194,7 +214,7 @@ mod tests {
             .to_string();
         assert!(e.contains("x.dbc") && e.contains("cannot read"), "{e}");
         let net = Network::embedded();
-        let e = load_map(Some(Path::new("/nonexistent/m.toml")), &net)
+        let e = load_map(Some(Path::new("/nonexistent/m.toml")), &net, 0.35)
             .unwrap_err()
             .to_string();
         assert!(e.contains("m.toml") && e.contains("cannot read"), "{e}");

@@ -35,7 +35,7 @@ use tvgw::can::map::Output;
 use tvgw::can::status;
 use tvgw::can::CanFrame;
 use tvgw::config::Config;
-use tvgw::gateway::{Gateway, OwnFrames, TxFrames};
+use tvgw::gateway::{Bus, Gateway, OwnFrames, TxFrames};
 use tvgw::rt::{Histogram, Percentiles};
 
 use super::args::{ModeArg, NetworkArgs};
@@ -152,7 +152,7 @@ const TORQUE: [Output; 4] = [
 ];
 
 /// The `last_cycle_us` the daemon passed for the cycle of a recorded status frame. The
-/// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4095 us); the
+/// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4094 us); the
 /// gateway uses it for that field and for FAULT_DEADLINE (over one period), so a saturated
 /// value with FAULT_DEADLINE set stands for "more than a period".
 fn cycle_time_us(own: &mut OwnFrames, f: &CanFrame, period_us: u64) -> Option<u32> {
@@ -213,7 +213,7 @@ impl Replay<'_> {
             match item {
                 Item::Input(t, f) => {
                     pending_inputs_since.get_or_insert_with(Instant::now);
-                    self.gw.on_frame(*t, f);
+                    self.gw.on_frame(*t, Bus::MAIN, f);
                     self.inputs += 1;
                 }
                 Item::Stop => self.gw.request_shutdown(),
@@ -251,7 +251,7 @@ impl Replay<'_> {
         while next <= last + period_us {
             let start = Instant::now();
             while k < inputs.len() && inputs[k].0 <= next {
-                self.gw.on_frame(inputs[k].0, &inputs[k].1);
+                self.gw.on_frame(inputs[k].0, Bus::MAIN, &inputs[k].1);
                 k += 1;
                 self.inputs += 1;
             }
@@ -295,9 +295,10 @@ impl Replay<'_> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = Config::load(args.config.as_deref())?;
-    let (net, map) = args.network.load()?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let own = OwnFrames::new(&net, &map);
     let gw = Gateway::new(&config.core(), net, map, args.controller.into())?;
+    super::run::report_unprotected(&gw);
 
     let file =
         File::open(&args.log).with_context(|| format!("cannot open {}", args.log.display()))?;

@@ -95,7 +95,11 @@ fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
-    let (net, map) = config::load_network(args.dbc.as_deref(), args.map.as_deref())?;
+    let (net, map) = config::load_network(
+        args.dbc.as_deref(),
+        args.map.as_deref(),
+        config.vehicle.wheel_radius_m,
+    )?;
     let scenario = args.scenario.build(scenario.into(), &config.vehicle)?;
     Ok(Setup {
         params: config.sim_loop(),

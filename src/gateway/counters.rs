@@ -28,6 +28,8 @@ pub struct MessageCounters {
     pub range: u64,
     /// Cycles in which a cross-check involving it failed (after debouncing).
     pub implausible: u64,
+    /// Input-cycles in which a sensor reported itself invalid (its qualifier signal).
+    pub disowned: u64,
 }
 
 impl MessageCounters {
@@ -41,6 +43,7 @@ impl MessageCounters {
             + self.stale
             + self.range
             + self.implausible
+            + self.disowned
     }
 
     fn add(&mut self, o: &MessageCounters) {
@@ -53,6 +56,7 @@ impl MessageCounters {
         self.stale += o.stale;
         self.range += o.range;
         self.implausible += o.implausible;
+        self.disowned += o.disowned;
     }
 }
 
@@ -61,7 +65,8 @@ impl MessageCounters {
 pub struct Counters {
     /// Frames handed to `on_frame`.
     pub frames: u64,
-    /// Frames whose identifier is not in the DBC (e.g. a flood of unrelated IDs).
+    /// Frames whose identifier is not in the DBC (e.g. a flood of unrelated IDs), or that came
+    /// on a bus the network does not have.
     pub unknown_id: u64,
     /// Frames of DBC messages the map does not use.
     pub unsubscribed: u64,

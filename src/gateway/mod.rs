@@ -51,12 +51,26 @@ use correction::Correction;
 use rx::RxStore;
 use tx::{Sent, TxSide};
 
+use crate::can::e2e::Scheme;
 use crate::can::map::{sensor_group, Output, SignalMap};
-use crate::can::{e2e, CanFrame, Message, Network};
+use crate::can::status;
+use crate::can::{CanFrame, Network};
 use crate::control::{Controller, ControllerParams, Inputs, Mode, Outputs};
-use crate::safety::TxWhitelist;
-use crate::safety::{plausibility, Guard, SafetyParams, State, Supervisor, SupervisorInput};
+use crate::safety::{
+    plausibility, Guard, SafetyParams, State, Supervisor, SupervisorInput, TxWhitelist,
+};
 use crate::vehicle::{ParamError, VehicleParams};
+
+/// A CAN bus of the gateway's network, by index: frames in say which bus they arrived on,
+/// frames out which bus they go to. Today's network has one bus, [`Bus::MAIN`]; one that
+/// spans a chassis and a powertrain bus numbers them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Bus(pub u8);
+
+impl Bus {
+    /// The network's one bus.
+    pub const MAIN: Bus = Bus(0);
+}
 
 /// What the gateway is built from besides the network and the map: the `[vehicle]`,
 /// `[controller]` and `[safety]` sections of the configuration, nothing else.
@@ -103,9 +117,16 @@ pub enum GatewayError {
     /// A parameter is out of range.
     #[error("{0}")]
     Param(#[from] ParamError),
-    /// A message the gateway receives or sends has no E2E COUNTER/CHECKSUM.
-    #[error("{file}: message {message} has no E2E COUNTER and CHECKSUM signals; tvgw accepts and sends only protected messages")]
+    /// A message the gateway receives or sends has no E2E scheme in the map.
+    #[error("{file}: message {message} has no E2E scheme: the signal map declares one per message (or `e2e = \"none\"`)")]
     NotProtected { file: String, message: String },
+    /// An output is bound to a CAN FD message; the gateway sends classic frames only.
+    #[error("{file}: output message {message} is CAN FD ({len} bytes); tvgw sends classic CAN frames only")]
+    FdOutput {
+        file: String,
+        message: String,
+        len: usize,
+    },
     /// The map binds an input to a message the gateway sends itself.
     #[error("{file}: input {input} is bound to {message}, which tvgw sends itself")]
     InputOnOwnMessage {
@@ -118,12 +139,14 @@ pub enum GatewayError {
     TooManyTxMessages { count: usize },
 }
 
-/// `msg` carries COUNTER and CHECKSUM, or the error naming it.
-fn require_protected(net: &Network, msg: &Message) -> Result<(), GatewayError> {
-    e2e::check(msg).map_err(|_| GatewayError::NotProtected {
-        file: net.source.clone(),
-        message: msg.name.clone(),
-    })
+/// The E2E scheme the map gives message `m` (it gives one to every message it uses).
+fn scheme_of(net: &Network, map: &SignalMap, m: usize) -> Result<Scheme, GatewayError> {
+    map.e2e(m)
+        .copied()
+        .ok_or_else(|| GatewayError::NotProtected {
+            file: net.source.clone(),
+            message: net.messages[m].name.clone(),
+        })
 }
 
 /// The gateway's pure core. See the module documentation.
@@ -157,7 +180,7 @@ impl Gateway {
     ) -> Result<Gateway, GatewayError> {
         params.validate()?;
         let own = OwnFrames::new(&network, &map);
-        let tx = TxSide::new(&network, &own)?;
+        let tx = TxSide::new(&network, &map, &own)?;
         let rx = RxStore::new(&network, &map, &own, &params.safety)?;
         // The control period is the torque messages' cycle time; without one in the DBC, the
         // controller's sample time Ts.
@@ -184,12 +207,15 @@ impl Gateway {
         })
     }
 
-    /// A received frame with its receive time `now_us` [us]. A frame that fails any check
-    /// changes none of the stored values; one on our own identifiers is another sender.
-    pub fn on_frame(&mut self, now_us: u64, frame: &CanFrame) {
+    /// A frame received on `bus` at `now_us` [us]. A frame that fails any check changes none
+    /// of the stored values; one on our own identifiers is another sender.
+    pub fn on_frame(&mut self, now_us: u64, bus: Bus, frame: &CanFrame) {
         let c = &mut self.counters;
         c.frames += 1;
-        if frame.is_error() {
+        if bus != Bus::MAIN {
+            // No such bus in the network: nothing on it is known.
+            c.unknown_id += 1;
+        } else if frame.is_error() {
             c.error_frames += 1;
         } else if frame.is_remote() {
             c.remote_frames += 1;
@@ -209,8 +235,8 @@ impl Gateway {
     pub fn cycle(&mut self, now_us: u64, last_cycle_us: u32, out: &mut TxFrames) -> CycleReport {
         self.counters.cycles += 1;
         let dt_s = self.dt_s(now_us);
-        let reception = self.rx.tick(now_us, &mut self.counters);
-        let mut inputs = self.rx.inputs(dt_s);
+        let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
+        let mut inputs = self.rx.inputs(&self.network, dt_s);
         let findings = plausibility::check(&inputs, &self.safety, self.wheel_radius_m);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {
@@ -222,6 +248,15 @@ impl Gateway {
             deadline_missed: u64::from(last_cycle_us) > self.period_us,
             shutdown: self.shutdown,
         });
+        if self
+            .rx
+            .unprotected()
+            .chain(self.tx.unprotected())
+            .next()
+            .is_some()
+        {
+            verdict.faults |= status::FAULT_UNPROTECTED;
+        }
         self.counters.state_changes += u64::from(verdict.state != before);
         self.rx.count_findings(&verdict, &mut self.counters);
         if !verdict.trusts(sensor_group::FRICTION) {
@@ -273,6 +308,16 @@ impl Gateway {
         };
         self.last_cycle_us = Some(now_us);
         dt_s
+    }
+
+    /// Names of the messages received or sent without a checksum or without a counter (the
+    /// map declares them so): reported at start and by `FAULTS.UNPROTECTED`.
+    pub fn unprotected_messages(&self) -> Vec<&str> {
+        self.rx
+            .unprotected()
+            .chain(self.tx.unprotected())
+            .map(|m| self.network.messages[m].name.as_str())
+            .collect()
     }
 
     /// Begin a controlled stop: the correction fades to zero, then the driver's even split

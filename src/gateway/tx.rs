@@ -1,24 +1,27 @@
 //! The transmit side of the [`Gateway`](super::Gateway): one cycle's outputs encoded with
-//! COUNTER and CHECKSUM, on whitelisted identifiers only.
+//! each message's E2E counter and checksum (its scheme from the map), on whitelisted
+//! identifiers only.
 
-use crate::can::e2e;
+use crate::can::e2e::Scheme;
 use crate::can::map::{Output, SignalMap};
 use crate::can::{CanFrame, Network};
 use crate::control::Outputs;
 use crate::safety::{State, TxWhitelist};
 
 use super::own_frames::OwnFrames;
-use super::{Counters, GatewayError};
+use super::{Bus, Counters, GatewayError};
 
 /// The largest number of frames one cycle sends.
 pub const MAX_TX_FRAMES: usize = 5;
 
-/// Frames one cycle sends, in order (torque requests first, then the status). The one frame
-/// buffer between the gateway and every shell.
+/// Frames one cycle sends, in order (torque requests first, then the status), each with the
+/// bus it goes to. The one frame buffer between the gateway and every shell.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TxFrames {
     /// The frames; only `frames[..len]` are valid.
     pub frames: [CanFrame; MAX_TX_FRAMES],
+    /// The bus of each frame.
+    pub buses: [Bus; MAX_TX_FRAMES],
     /// Number of valid frames.
     pub len: usize,
 }
@@ -29,14 +32,23 @@ impl TxFrames {
         &self.frames[..self.len]
     }
 
+    /// The valid frames with their buses.
+    pub fn iter(&self) -> impl Iterator<Item = (Bus, &CanFrame)> {
+        self.buses[..self.len]
+            .iter()
+            .copied()
+            .zip(&self.frames[..self.len])
+    }
+
     /// Empty it.
     pub fn clear(&mut self) {
         self.len = 0;
     }
 
-    fn push(&mut self, f: CanFrame) {
+    fn push(&mut self, bus: Bus, f: CanFrame) {
         if self.len < MAX_TX_FRAMES {
             self.frames[self.len] = f;
+            self.buses[self.len] = bus;
             self.len += 1;
         }
     }
@@ -76,11 +88,12 @@ impl Sent<'_> {
     }
 }
 
-/// One transmitted message and its E2E counter.
+/// One transmitted message, its E2E scheme and counter.
 #[derive(Clone, Debug)]
 struct TxSlot {
     message: usize,
     counter: u8,
+    e2e: Scheme,
 }
 
 /// The transmit side: our messages, their counters, the whitelist.
@@ -92,23 +105,32 @@ pub(super) struct TxSide {
 }
 
 impl TxSide {
-    /// The messages of `own`: each must be E2E protected, and one cycle sends at most
-    /// [`MAX_TX_FRAMES`].
-    pub fn new(net: &Network, own: &OwnFrames) -> Result<TxSide, GatewayError> {
-        let slots: Vec<TxSlot> = own
+    /// The messages of `own`, each with its E2E scheme from `map` and a classic frame; one
+    /// cycle sends at most [`MAX_TX_FRAMES`].
+    pub fn new(net: &Network, map: &SignalMap, own: &OwnFrames) -> Result<TxSide, GatewayError> {
+        let slots = own
             .messages()
-            .map(|message| TxSlot {
-                message,
-                counter: 0,
+            .map(|message| {
+                Ok(TxSlot {
+                    message,
+                    counter: 0,
+                    e2e: super::scheme_of(net, map, message)?,
+                })
             })
-            .collect();
+            .collect::<Result<Vec<TxSlot>, GatewayError>>()?;
         if slots.len() > MAX_TX_FRAMES {
             return Err(GatewayError::TooManyTxMessages { count: slots.len() });
         }
         let mut whitelist = TxWhitelist::default();
         for t in &slots {
             let msg = &net.messages[t.message];
-            super::require_protected(net, msg)?;
+            if msg.len > 8 {
+                return Err(GatewayError::FdOutput {
+                    file: net.source.clone(),
+                    message: msg.name.clone(),
+                    len: msg.len,
+                });
+            }
             whitelist.allow(msg.id, msg.extended, msg.len);
         }
         let max_signals = net.messages.iter().map(|m| m.signals.len()).max();
@@ -117,6 +139,14 @@ impl TxSide {
             values: vec![f64::NAN; max_signals.unwrap_or(0)],
             whitelist,
         })
+    }
+
+    /// Indices of the messages sent without a checksum or a counter.
+    pub fn unprotected(&self) -> impl Iterator<Item = usize> + '_ {
+        self.slots
+            .iter()
+            .filter(|t| !t.e2e.is_complete())
+            .map(|t| t.message)
     }
 
     /// (identifier, extended, length) of every frame we may send.
@@ -152,14 +182,16 @@ impl TxSide {
                     continue;
                 }
             }
-            if e2e::protect(msg, t.counter, &mut data).is_err() {
+            if t.e2e.protect(msg, t.counter, &mut data).is_err() {
                 counters.tx_blocked += 1;
                 continue;
             }
-            t.counter = e2e::counter_next(t.counter);
+            t.counter = t.e2e.next_counter(t.counter);
             let len = msg.len.min(8);
             match CanFrame::new(msg.id, msg.extended, &data[..len]) {
-                Some(f) if self.whitelist.allows(msg.id, msg.extended, len) => out.push(f),
+                Some(f) if self.whitelist.allows(msg.id, msg.extended, len) => {
+                    out.push(Bus::MAIN, f)
+                }
                 _ => counters.tx_blocked += 1,
             }
         }

@@ -89,6 +89,15 @@ impl Reception {
             self.faults |= check.cause();
         }
     }
+
+    /// Inputs of the sensor groups `groups` whose sensor reports itself invalid (its
+    /// qualifier signal) in a valid message: as a stale input.
+    pub fn disown(&mut self, groups: u32) {
+        self.invalid_groups |= groups;
+        if groups & NEEDED_GROUPS != 0 {
+            self.faults |= status::FAULT_INPUT_STALE;
+        }
+    }
 }
 
 /// What the supervisor sees in one cycle.
