@@ -107,11 +107,13 @@ impl Config {
         }
     }
 
-    /// The sections an offline closed loop is built from: the gateway's and `[plant]`.
+    /// The sections an offline closed loop is built from: the gateway's, `[plant]`, and the
+    /// cycle trigger of `[gateway]` (the daemon's and the simulator's cycles run alike).
     pub fn sim_loop(&self) -> LoopParams {
         LoopParams {
             core: self.core(),
             plant: self.plant.clone(),
+            trigger: self.gateway.trigger,
         }
     }
 }

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::control::{Mode, Preset};
+use tvgw::gateway::TriggerMode;
 use tvgw::sim::scenario::ScenarioName;
 
 /// `--dbc` and `--map` of the commands that talk to the bus: declared once so that they
@@ -68,6 +69,24 @@ impl From<ModeArg> for Mode {
             ModeArg::Nonpredictive => Mode::Nonpredictive,
             ModeArg::Mpc => Mode::Mpc,
             ModeArg::MpcCoupled => Mode::MpcCoupled,
+        }
+    }
+}
+
+/// `--trigger`: what runs the gateway's cycles (overrides `[gateway] trigger`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TriggerArg {
+    /// Every period at a fixed deadline.
+    Deadline,
+    /// As soon as the period's sensor set is complete, the deadline as the fallback.
+    Data,
+}
+
+impl From<TriggerArg> for TriggerMode {
+    fn from(t: TriggerArg) -> TriggerMode {
+        match t {
+            TriggerArg::Deadline => TriggerMode::Deadline,
+            TriggerArg::Data => TriggerMode::Data,
         }
     }
 }

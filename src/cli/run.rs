@@ -23,7 +23,7 @@ use tvgw::gateway::Gateway;
 use tvgw::rt::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::rt::Transport;
 
-use super::args::{init_tracing, mode_of, ModeArg, NetworkArgs, PresetArg};
+use super::args::{init_tracing, mode_of, ModeArg, NetworkArgs, PresetArg, TriggerArg};
 
 /// Arguments of `tvgw run`.
 #[derive(clap::Args, Debug)]
@@ -57,6 +57,9 @@ pub struct Args {
     /// Print the exit summary as one JSON object on stdout as well.
     #[arg(long)]
     pub json_summary: bool,
+    /// What runs a cycle (default: the configuration's `[gateway] trigger`).
+    #[arg(long, value_enum)]
+    pub trigger: Option<TriggerArg>,
 }
 
 /// Say at start which messages the gateway uses without a checksum or a counter (the map
@@ -81,7 +84,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
     report_unprotected(&gateway);
-    let params = config.gateway.clone();
+    let mut params = config.gateway.clone();
+    if let Some(t) = args.trigger {
+        params.trigger = t.into();
+    }
     let bus = open_bus(&args.iface, &gateway, params.rx_poll_us)?;
     let stop = stop_on_signals()?;
     let (recorder, writer) = match &args.record {
@@ -100,10 +106,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => None,
     };
     tracing::info!(
-        "tvgw run on {}: controller {:?}, period {} us{}",
+        "tvgw run on {}: controller {:?}, period {} us, {}-triggered cycles (sensor set: {}){}",
         args.iface,
         mode,
         gateway.period_us(),
+        params.trigger.name(),
+        gateway.sensor_set().join(", "),
         args.record
             .as_ref()
             .map(|p| format!(", recording to {}", p.display()))

@@ -12,12 +12,13 @@ use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::{self, Config};
 use tvgw::control::{Mode, Preset};
+use tvgw::gateway::TriggerMode;
 use tvgw::sim::closed_loop::{self, LoopParams, RunResult};
 use tvgw::sim::plot::{self, FigureFormat, PlotRun};
 use tvgw::sim::scenario::Scenario;
 use tvgw::sim::trace;
 
-use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg};
+use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg, TriggerArg};
 
 /// Arguments of `tvgw simulate`.
 #[derive(clap::Args, Debug)]
@@ -65,6 +66,9 @@ pub struct Options {
     /// Signal map (default: the embedded dbc/tvgw.map.toml).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
+    /// What runs the gateway's cycles (default: the configuration's `[gateway] trigger`).
+    #[arg(long, value_enum)]
+    pub trigger: Option<TriggerArg>,
 }
 
 /// `name.csv` -> `name-mpc.csv`.
@@ -101,6 +105,9 @@ fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
         config.vehicle.wheel_radius_m,
     )?;
     let scenario = args.scenario.build(scenario.into(), &config.vehicle)?;
+    if let Some(t) = args.trigger {
+        config.gateway.trigger = t.into();
+    }
     Ok(Setup {
         params: config.sim_loop(),
         net,
@@ -146,8 +153,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             trace::write_trace(std::io::BufWriter::new(f), &r.rows)
                 .with_context(|| format!("{}: cannot write", path.display()))?;
         }
+        let trigger = match s.params.trigger {
+            TriggerMode::Deadline => String::new(),
+            TriggerMode::Data => {
+                format!(" ({} of {} cycles data-triggered)", r.cycles.1, r.cycles.0)
+            }
+        };
         println!(
-            "{} {}: {}",
+            "{} {}: {}{trigger}",
             s.scenario.name.as_str(),
             mode.name(),
             r.summary.line()

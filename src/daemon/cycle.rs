@@ -1,13 +1,18 @@
 //! The cycle thread: every period at an absolute deadline, the frames received since the last
 //! cycle into the gateway in receive order, one gateway cycle, its frames out; then the
 //! statistics, the record and the controlled stop.
+//!
+//! With `[gateway] trigger = "data"` the thread waits instead until a frame arrives or the
+//! gateway's next absolute deadline, hands each frame to the gateway as it comes and runs the
+//! cycle as soon as the gateway says one is due (its sensor set complete, or the deadline:
+//! `gateway::trigger`).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use crate::can::status;
-use crate::gateway::{Bus, CycleReport, Gateway, TxFrames};
+use crate::gateway::{Bus, CycleReport, Gateway, Trigger, TriggerMode, TxFrames};
 use crate::rt::clock::monotonic_ns;
 use crate::rt::{sched, DeadlineTimer, RateLimit, RxLoop, Timebase, Transport, Wakeup};
 
@@ -81,11 +86,19 @@ pub(super) fn cycle_thread(mut cx: CycleCtx) -> CycleResult {
         tx_log: RateLimit::new(Duration::from_secs(1)),
     };
     let shutdown_complete = loop {
-        let (wake, now_us, newest_input_us) = wake_and_feed(&mut cx, &mut lp);
+        let (wake, now_us, newest_input_us, trigger) = match cx.gateway.trigger_mode() {
+            TriggerMode::Deadline => {
+                let (wake, now_us, newest) = wake_and_feed(&mut cx, &mut lp);
+                (wake, now_us, newest, Trigger::Deadline)
+            }
+            TriggerMode::Data => feed_until_due(&mut cx),
+        };
         begin_stop_if_asked(&mut cx, &mut lp, now_us);
-        let report = cx.gateway.cycle(now_us, lp.last_compute_us, &mut lp.out);
+        let report = cx
+            .gateway
+            .cycle_by(trigger, now_us, lp.last_compute_us, &mut lp.out);
         send(&cx, &mut lp, now_us);
-        measure(&cx, &mut lp, &wake, newest_input_us);
+        measure(&cx, &mut lp, &wake, newest_input_us, trigger);
         if (report.state, report.faults) != (lp.last.state, lp.last.faults) {
             log_state_change(&lp.last, &report);
         }
@@ -139,6 +152,44 @@ fn wake_and_feed(cx: &mut CycleCtx, lp: &mut Loop) -> (Wakeup, u64, Option<u64>)
     (wake, now_us, newest_input_us)
 }
 
+/// Data-triggered: every frame into the gateway as it arrives, until a cycle is due (the
+/// sensor set complete, or the gateway's absolute deadline, waited for in between). The
+/// wake-up (its "deadline" the moment the cycle became due: the deadline, or the completing
+/// frame's receive time), the cycle's time [us], the newest input's time [us], the trigger.
+fn feed_until_due(cx: &mut CycleCtx) -> (Wakeup, u64, Option<u64>, Trigger) {
+    let mut newest_input_us: Option<u64> = None;
+    loop {
+        let now_us = cx.tb.now_us().max(newest_input_us.unwrap_or(0));
+        let deadline_us = cx.gateway.next_deadline_us(now_us);
+        if let Some(trigger) = cx.gateway.due(now_us) {
+            let due_us = match trigger {
+                Trigger::Deadline => deadline_us,
+                Trigger::Data => newest_input_us.unwrap_or(now_us),
+            };
+            let woke_ns = monotonic_ns();
+            let period_us = cx.gateway.period_us().max(1);
+            let wake = Wakeup {
+                deadline_ns: cx.tb.mono_ns_at(due_us),
+                woke_ns,
+                skipped: match trigger {
+                    Trigger::Deadline => now_us.saturating_sub(deadline_us) / period_us,
+                    Trigger::Data => 0,
+                },
+            };
+            return (wake, now_us, newest_input_us, trigger);
+        }
+        let wake_ns = cx.tb.mono_ns_at(cx.gateway.wake_us(now_us));
+        let timeout = Duration::from_nanos(wake_ns.saturating_sub(monotonic_ns()));
+        if let Some(item) = cx.rx.next_within(timeout) {
+            newest_input_us = Some(newest_input_us.unwrap_or(0).max(item.t_us));
+            cx.gateway.on_frame(item.t_us, Bus::MAIN, &item.frame);
+            if let Some(r) = &cx.recorder {
+                r.push(item.t_us, &item.frame);
+            }
+        }
+    }
+}
+
 /// Begin the controlled stop at the first cycle after a stop request (or the cycle limit).
 fn begin_stop_if_asked(cx: &mut CycleCtx, lp: &mut Loop, now_us: u64) {
     let asked =
@@ -168,14 +219,25 @@ fn send(cx: &CycleCtx, lp: &mut Loop, now_us: u64) {
     }
 }
 
-/// Compute time, wake-up lateness, missed deadlines and the newest input's age.
-fn measure(cx: &CycleCtx, lp: &mut Loop, wake: &Wakeup, newest_input_us: Option<u64>) {
+/// Compute time, wake-up lateness, missed deadlines, the newest input's age and the
+/// trigger.
+fn measure(
+    cx: &CycleCtx,
+    lp: &mut Loop,
+    wake: &Wakeup,
+    newest_input_us: Option<u64>,
+    trigger: Trigger,
+) {
     let done_ns = monotonic_ns();
     let compute_us = done_ns.saturating_sub(wake.woke_ns) / 1000;
-    if let Some(t) = newest_input_us {
-        let age = cx.tb.at_mono_ns(done_ns).saturating_sub(t);
+    let age = newest_input_us.map(|t| cx.tb.at_mono_ns(done_ns).saturating_sub(t));
+    if let Some(age) = age {
         lp.total.record_input_age(age);
         lp.interval.record_input_age(age);
+    }
+    if trigger == Trigger::Data {
+        lp.total.record_data_trigger(age);
+        lp.interval.record_data_trigger(age);
     }
     lp.last_compute_us = u32::try_from(compute_us).unwrap_or(u32::MAX);
     let lateness_us = wake.lateness_ns() / 1000;

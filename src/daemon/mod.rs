@@ -21,6 +21,7 @@ pub use run::{run, DaemonCounters, DaemonOptions, DaemonReport};
 
 use serde::{Deserialize, Serialize};
 
+use crate::gateway::TriggerMode;
 use crate::vehicle::ParamError;
 
 /// Scheduling and I/O settings of the daemon (`[gateway]` in the config).
@@ -56,6 +57,10 @@ pub struct GatewayParams {
     /// [frames] queue between the cycle thread and the `--record` writer; a full queue drops
     /// the log line (counted), never delays a cycle.
     pub record_queue_frames: usize,
+    /// What runs a cycle: `"deadline"` (every period at a fixed deadline) or `"data"` (as
+    /// soon as the period's sensor set is complete, the deadline as the fallback;
+    /// `gateway::trigger`). `"deadline"` by default.
+    pub trigger: TriggerMode,
 }
 
 impl Default for GatewayParams {
@@ -70,6 +75,7 @@ impl Default for GatewayParams {
             shutdown_timeout_ms: 1000,
             stats_interval_s: 1.0,
             record_queue_frames: 4096,
+            trigger: TriggerMode::Deadline,
         }
     }
 }
@@ -168,12 +174,16 @@ mod tests {
 
     #[test]
     fn parses_from_toml() {
-        let p: GatewayParams =
-            toml::from_str("rt_priority = 80\ncpu_affinity = [1]\nmlockall = true\n").unwrap();
+        let p: GatewayParams = toml::from_str(
+            "rt_priority = 80\ncpu_affinity = [1]\nmlockall = true\ntrigger = \"data\"\n",
+        )
+        .unwrap();
         assert_eq!(p.rt_priority, 80);
         assert_eq!(p.cpu_affinity, vec![1]);
         assert!(p.mlockall);
+        assert_eq!(p.trigger, TriggerMode::Data);
         assert_eq!(p.period_us, 5000);
+        assert!(toml::from_str::<GatewayParams>("trigger = \"imu\"\n").is_err());
         assert!(toml::from_str::<GatewayParams>("priority = 3\n").is_err());
     }
 }

@@ -71,7 +71,7 @@ pub struct DaemonReport {
 /// Run `gateway` on `bus` until a stop request has led through the controlled stop. Blocks
 /// the calling thread, which pings the systemd watchdog.
 pub fn run(
-    gateway: Gateway,
+    mut gateway: Gateway,
     bus: Arc<dyn Transport>,
     opts: DaemonOptions,
 ) -> std::io::Result<DaemonReport> {
@@ -88,6 +88,7 @@ pub fn run(
         );
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
+    gateway.set_trigger_mode(params.trigger);
     let rx = RxLoop::spawn("tvgw-rx", bus.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let cx = CycleCtx {

@@ -78,6 +78,8 @@ pub struct Counters {
     pub tx_conflict: u64,
     /// Control cycles run.
     pub cycles: u64,
+    /// Of them, cycles the completed sensor set triggered (the rest ran on the deadline).
+    pub data_triggered: u64,
     /// State changes.
     pub state_changes: u64,
     /// Cycles in which the controller returned a non-finite value.

@@ -41,14 +41,17 @@ mod correction;
 mod counters;
 mod own_frames;
 mod rx;
+mod trigger;
 mod tx;
 
 pub use counters::{Counters, MessageCounters};
 pub use own_frames::{OwnFrame, OwnFrames};
+pub use trigger::{Trigger, TriggerMode, MIN_GAP_FRACTION, SLACK_FRACTION};
 pub use tx::{TxFrames, MAX_TX_FRAMES};
 
 use correction::Correction;
 use rx::RxStore;
+use trigger::Schedule;
 use tx::{Sent, TxSide};
 
 use crate::can::e2e::Scheme;
@@ -109,6 +112,8 @@ pub struct CycleReport {
     pub correction_weight: f64,
     /// `safety::guard::violation` bits of this cycle.
     pub guard_violations: u32,
+    /// What made the cycle run ([`trigger`]).
+    pub trigger: Trigger,
 }
 
 /// A network, map or parameter set the gateway cannot run with.
@@ -166,6 +171,8 @@ pub struct Gateway {
     last_cycle_us: Option<u64>,
     shutdown: bool,
     counters: Counters,
+    /// When cycles run ([`trigger`]).
+    schedule: Schedule,
 }
 
 impl Gateway {
@@ -190,13 +197,15 @@ impl Gateway {
             messages: rx.message_counters(&network),
             ..Default::default()
         };
+        let period_us = torque.cycle_time_us().unwrap_or(ts_us);
         Ok(Gateway {
+            schedule: Schedule::new(period_us, rx.periods_us()),
             supervisor: Supervisor::new(&params.safety, *tx.whitelist()),
             correction: Correction::new(Controller::new(&params.vehicle, &params.controller, mode)),
             guard: Guard::new(&params.safety),
             safety: params.safety.clone(),
             wheel_radius_m: params.vehicle.wheel_radius_m,
-            period_us: torque.cycle_time_us().unwrap_or(ts_us),
+            period_us,
             last_cycle_us: None,
             shutdown: false,
             counters,
@@ -229,11 +238,26 @@ impl Gateway {
         }
     }
 
-    /// One control cycle at `now_us` [us]; `last_cycle_us` [us] (the previous cycle's compute
-    /// time) goes into `TVGW_STATUS.CYCLE_TIME_US`. Writes the torque request frames and
-    /// `TVGW_STATUS` into `out`.
+    /// One control cycle at `now_us` [us] on the deadline (a shell that keeps the fixed
+    /// period itself); see [`Gateway::cycle_by`].
     pub fn cycle(&mut self, now_us: u64, last_cycle_us: u32, out: &mut TxFrames) -> CycleReport {
+        self.cycle_by(Trigger::Deadline, now_us, last_cycle_us, out)
+    }
+
+    /// One control cycle at `now_us` [us], run by `trigger` (what [`Gateway::due`] said);
+    /// `last_cycle_us` [us] (the previous cycle's compute time) goes into
+    /// `TVGW_STATUS.CYCLE_TIME_US`. Writes the torque request frames and `TVGW_STATUS` into
+    /// `out`.
+    pub fn cycle_by(
+        &mut self,
+        trigger: Trigger,
+        now_us: u64,
+        last_cycle_us: u32,
+        out: &mut TxFrames,
+    ) -> CycleReport {
         self.counters.cycles += 1;
+        self.counters.data_triggered += u64::from(trigger == Trigger::Data);
+        self.schedule.ran(trigger, now_us);
         let dt_s = self.dt_s(now_us);
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
         let mut inputs = self.rx.inputs(&self.network, dt_s);
@@ -295,7 +319,48 @@ impl Gateway {
             outputs,
             correction_weight: verdict.correction_weight,
             guard_violations: guarded.violations,
+            trigger,
         }
+    }
+
+    /// Run cycles on `mode` ([`trigger`]): the deadline only (the default), or as soon as
+    /// the period's sensor set is complete with the deadline as the fallback.
+    pub fn set_trigger_mode(&mut self, mode: TriggerMode) {
+        self.schedule.set_mode(mode);
+    }
+
+    /// The trigger mode.
+    pub fn trigger_mode(&self) -> TriggerMode {
+        self.schedule.mode()
+    }
+
+    /// Whether a cycle is due at `now_us` [us] and by what: ask after every frame and at
+    /// every [`Gateway::wake_us`], then run [`Gateway::cycle_by`] with the answer.
+    pub fn due(&mut self, now_us: u64) -> Option<Trigger> {
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        self.schedule.due(now_us, set)
+    }
+
+    /// [us] when a cycle becomes due if no frame arrives before: the shell sleeps until then
+    /// or the next frame, whichever comes first.
+    pub fn wake_us(&mut self, now_us: u64) -> u64 {
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        self.schedule.wake_us(now_us, set)
+    }
+
+    /// [us] the next deadline (without a data trigger the cycle runs then).
+    pub fn next_deadline_us(&mut self, now_us: u64) -> u64 {
+        self.schedule.next_deadline_us(now_us)
+    }
+
+    /// Names of the messages of the period's sensor set (those whose DBC cycle time is at
+    /// most the control period), whose completion triggers a cycle in `data` mode.
+    pub fn sensor_set(&self) -> Vec<&str> {
+        self.schedule
+            .sensor_set()
+            .iter()
+            .map(|&s| self.counters.messages[s].name.as_str())
+            .collect()
     }
 
     /// [s] time since the last cycle (the difference of the two times in seconds); the

@@ -291,4 +291,18 @@ impl RxStore {
             mu: friction_valid.then(|| self.input(FrictionCoeff)),
         }
     }
+
+    /// [us] the expected period of every slot's message, in slot order.
+    pub fn periods_us(&self) -> impl Iterator<Item = u64> + '_ {
+        self.slots.iter().map(|s| s.check.expect().period_us)
+    }
+
+    /// [us] the oldest and the newest receive time of the latest accepted frames of
+    /// `slots`; `None` while one of them has none.
+    pub fn rx_times(&self, slots: &[usize]) -> Option<(u64, u64)> {
+        slots.iter().try_fold((u64::MAX, 0), |(lo, hi), &s| {
+            let t = self.slots[s].check.last_rx_us()?;
+            Some((lo.min(t), hi.max(t)))
+        })
+    }
 }

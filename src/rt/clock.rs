@@ -77,6 +77,14 @@ impl Timebase {
         self.anchor_wall_us.saturating_add(since)
     }
 
+    /// [ns] the monotonic reading of a time [us] in the timebase (the inverse of
+    /// [`Timebase::at_mono_ns`]); the anchor for a time before it.
+    pub fn mono_ns_at(&self, us: u64) -> u64 {
+        let since_us = us.saturating_sub(self.anchor_wall_us);
+        self.anchor_mono_ns
+            .saturating_add(since_us.saturating_mul(1000))
+    }
+
     /// [us] now.
     pub fn now_us(&self) -> u64 {
         self.at_mono_ns(monotonic_ns())
@@ -102,6 +110,8 @@ mod tests {
         assert_eq!(tb.at_mono_ns(5_000_000_000), 1_700_000_000_000_000);
         assert_eq!(tb.at_mono_ns(5_012_345_678), 1_700_000_000_012_345);
         assert_eq!(tb.at_mono_ns(1), 1_700_000_000_000_000, "before the anchor");
+        assert_eq!(tb.mono_ns_at(1_700_000_000_012_345), 5_012_345_000);
+        assert_eq!(tb.mono_ns_at(0), 5_000_000_000, "before the anchor");
     }
 
     #[test]

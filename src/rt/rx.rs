@@ -69,6 +69,15 @@ impl RxLoop {
         self.queue.try_recv().ok()
     }
 
+    /// The oldest queued frame, waiting for one at most `timeout` (no wait for zero).
+    pub fn next_within(&self, timeout: Duration) -> Option<RxItem> {
+        if timeout.is_zero() {
+            self.try_next()
+        } else {
+            self.queue.recv_timeout(timeout).ok()
+        }
+    }
+
     /// Frames dropped so far because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)

@@ -209,6 +209,14 @@ impl SensorBus {
         })
     }
 
+    /// Start every message's schedule `delay_s` [s] later: the sensors' phase against the
+    /// gateway's cycles (a study of the sampling delay; 0 by default).
+    pub fn delay_schedule(&mut self, delay_s: f64) {
+        for s in &mut self.tx {
+            s.next_s += delay_s;
+        }
+    }
+
     /// Whether any input frame is due at `now_s` (read the sensors only then).
     pub fn any_due(&self, now_s: f64) -> bool {
         self.due(now_s) != 0

@@ -18,7 +18,7 @@ use super::PlantParams;
 use crate::can::map::SignalMap;
 use crate::can::{CanFrame, Network};
 use crate::control::Mode;
-use crate::gateway::{Bus, CoreParams, Gateway, GatewayError, TxFrames};
+use crate::gateway::{Bus, CoreParams, Gateway, GatewayError, Trigger, TriggerMode, TxFrames};
 use crate::vehicle::{VehicleParams, G};
 
 /// [s] the controller's cycle (paper Table 4: Ts = 5 ms).
@@ -35,6 +35,8 @@ pub struct LoopParams {
     pub core: CoreParams,
     /// `[plant]`: the simulated vehicle only.
     pub plant: PlantParams,
+    /// `[gateway] trigger`: what runs the gateway's cycles (`gateway::trigger`).
+    pub trigger: TriggerMode,
 }
 
 /// A closed loop that could not be built.
@@ -59,6 +61,7 @@ pub fn simulate(
 ) -> Result<RunResult, LoopError> {
     let vehicle = SimVehicle::new(&p.core.vehicle, &p.plant, scenario, net, map)?;
     let mut gw = Gateway::new(&p.core, net.clone(), map.clone(), mode)?;
+    gw.set_trigger_mode(p.trigger);
     Ok(run(vehicle, &mut gw))
 }
 
@@ -110,6 +113,13 @@ impl SimVehicle {
     /// `--fault` of `tvgw sim-ecu` injects).
     pub fn with_faults(mut self, faults: FaultInjector) -> Self {
         self.faults = Some((faults, Vec::new()));
+        self
+    }
+
+    /// The same vehicle with every sensor message's schedule started `delay_s` [s] later
+    /// ([`SensorBus::delay_schedule`]).
+    pub fn with_sensor_delay(mut self, delay_s: f64) -> Self {
+        self.bus.delay_schedule(delay_s);
         self
     }
 
@@ -392,9 +402,12 @@ pub struct RunResult {
     pub bus: BusCounters,
     /// The cones, when the scenario has a course.
     pub course: Option<Course>,
+    /// Gateway cycles run, and of them those the completed sensor set triggered.
+    pub cycles: (u64, u64),
 }
 
-/// Drive `vehicle` with `gw` for the scenario's duration; log every control cycle.
+/// Drive `vehicle` with `gw` for the scenario's duration, on the gateway's trigger mode
+/// ([`Gateway::set_trigger_mode`]); log every 5 ms.
 pub fn run(vehicle: SimVehicle, gw: &mut Gateway) -> RunResult {
     run_with(vehicle, gw, |_| {})
 }
@@ -412,6 +425,8 @@ pub fn run_with(
     let mut rows = Vec::with_capacity((steps / per_cycle + 2) as usize);
     let mut rx: Vec<CanFrame> = Vec::with_capacity(32);
     let mut tx = TxFrames::default();
+    let data = gw.trigger_mode() == TriggerMode::Data;
+    let mut last = None;
     for n in 0..=steps {
         let t_us = vehicle.time_us();
         rx.clear();
@@ -419,13 +434,22 @@ pub fn run_with(
         for f in &rx {
             gw.on_frame(t_us, Bus::MAIN, f);
         }
-        if n % per_cycle == 0 {
-            let report = gw.cycle(t_us, 0, &mut tx);
+        // On the deadline: every 5 ms. Data-triggered: at the plant step the sensor set
+        // completes (or the deadline that bounds it); the trace keeps its 5 ms rows.
+        let trigger = match data {
+            false => (n % per_cycle == 0).then_some(Trigger::Deadline),
+            true => gw.due(t_us),
+        };
+        if let Some(trigger) = trigger {
+            let report = gw.cycle_by(trigger, t_us, 0, &mut tx);
             after_cycle(gw);
             for f in tx.as_slice() {
                 vehicle.on_frame(f);
             }
-            rows.push(vehicle.trace_row(&GatewayStatus::of(&report)));
+            last = Some(report);
+        }
+        if let (0, Some(r)) = (n % per_cycle, &last) {
+            rows.push(vehicle.trace_row(&GatewayStatus::of(r)));
         }
         if n < steps {
             vehicle.advance();
@@ -437,6 +461,7 @@ pub fn run_with(
         rows,
         bus: vehicle.bus_counters(),
         course: vehicle.scenario.course.clone(),
+        cycles: (gw.counters().cycles, gw.counters().data_triggered),
     }
 }
 
