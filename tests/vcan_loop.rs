@@ -49,7 +49,7 @@ fn scenario_args(scenario: &str) -> Vec<&str> {
 
 /// Gateway, vehicle and candump on `iface` for `scenario`; the gateway is stopped with
 /// SIGINT once the vehicle is done.
-fn run_loop(test: &str, iface: &str, scenario: &str, duration_s: f64) -> LoopRun {
+fn run_loop(test: &str, iface: &str, scenario: &str, duration_s: f64, trigger: &str) -> LoopRun {
     let dir = vcan_support::run_dir(test);
     let (mut cd, cd_path) = candump(iface, dir.path());
     let record = dir.path().join("record.log");
@@ -58,6 +58,7 @@ fn run_loop(test: &str, iface: &str, scenario: &str, duration_s: f64) -> LoopRun
         "run",
         dir.path(),
         vcan_support::gateway(iface, dir.path())
+            .args(["--trigger", trigger])
             .arg("--record")
             .arg(&record),
     );
@@ -274,8 +275,8 @@ fn check_replay(run: &LoopRun) {
     assert!(err.contains(" equal, 0 missing"), "{err}");
 }
 
-fn full_check(test: &str, iface: &str, scenario: &str, duration_s: f64) {
-    let run = run_loop(test, iface, scenario, duration_s);
+fn full_check(test: &str, iface: &str, scenario: &str, duration_s: f64, trigger: &str) {
+    let run = run_loop(test, iface, scenario, duration_s, trigger);
     let s = &run.summary;
     let log = read_log(&run.candump);
     let record = read_log(&run.record);
@@ -293,7 +294,10 @@ fn full_check(test: &str, iface: &str, scenario: &str, duration_s: f64) {
     assert_eq!(s["counters"]["rx_queue_dropped"], 0, "{s}");
     daemon.assert_limits(test);
     check_bus(test, &bus, &log, daemon.cycles);
-    latency::assert_fixed_deadline(test, &lat, &daemon);
+    match trigger {
+        "data" => latency::assert_data_triggered(test, &lat, s),
+        _ => latency::assert_fixed_deadline(test, &lat, &daemon),
+    }
     compare_with_offline(&run, scenario, duration_s);
     check_decode(&run.candump, log.len());
     check_replay(&run);
@@ -303,12 +307,22 @@ fn full_check(test: &str, iface: &str, scenario: &str, duration_s: f64) {
 fn step_steer_over_vcan_matches_the_offline_simulation() {
     let test = "step_steer_over_vcan_matches_the_offline_simulation";
     let iface = vcan_iface!(test);
-    full_check(test, &iface, "step-steer", 3.0);
+    full_check(test, &iface, "step-steer", 3.0, "deadline");
 }
 
 #[test]
 fn double_lane_change_over_vcan_matches_the_offline_simulation() {
     let test = "double_lane_change_over_vcan_matches_the_offline_simulation";
     let iface = vcan_iface!(test);
-    full_check(test, &iface, "dlc", 5.0);
+    full_check(test, &iface, "dlc", 5.0, "deadline");
+}
+
+/// The same loop with the cycle triggered by the complete sensor set (`--trigger data`): the
+/// same timing limits, bus checks, agreement with the offline run and replay, and the newest
+/// sensor frame to the torque frames on the bus within 1 ms at p99.
+#[test]
+fn double_lane_change_data_triggered_over_vcan() {
+    let test = "double_lane_change_data_triggered_over_vcan";
+    let iface = vcan_iface!(test);
+    full_check(test, &iface, "dlc", 5.0, "data");
 }

@@ -8,8 +8,9 @@
 //! interval are then taken by the same clock at the same listener, independent of the
 //! daemon's own statistics (which report the same interval as `input_to_tx`).
 //!
-//! Today's cycle runs on a fixed 5 ms deadline, so the figure is mostly the wait for the next
-//! deadline; `tools/vcan-latency` prints it for a data-triggered cycle to be compared against.
+//! On the fixed 5 ms deadline the figure is mostly the wait for the next deadline
+//! ([`assert_fixed_deadline`]); data-triggered it is the cycle's compute and send time
+//! ([`assert_data_triggered`]).
 
 use std::collections::HashMap;
 
@@ -146,5 +147,33 @@ pub fn assert_fixed_deadline(test: &str, lat: &Latency, daemon: &DaemonTiming) {
     assert!(
         worst <= bound,
         "{test}: an input waited {worst} us for its torque frames (bound {bound} us)"
+    );
+}
+
+/// [us] the data-triggered cycle's bound: newest 5 ms sensor frame to the last torque frame on
+/// the bus, at p99 (issue target, in virtual time).
+pub const DATA_TRIGGERED_P99_US: u64 = 1000;
+
+/// A data-triggered run: most cycles with inputs ran on their sensor set (the daemon's
+/// `data_triggered` count), and the newest sensor frame reached the torque frames on the bus
+/// within [`DATA_TRIGGERED_P99_US`] at p99.
+pub fn assert_data_triggered(test: &str, lat: &Latency, summary: &serde_json::Value) {
+    let stats = &summary["stats"];
+    let data = stats["data_triggered"].as_u64().unwrap_or(0);
+    let n = lat.sensor_to_last.len() as u64;
+    assert!(
+        n >= 100,
+        "{test}: only {n} cycles with sensor frames on the bus"
+    );
+    assert!(
+        data * 100 >= n * 95,
+        "{test}: {data} data-triggered cycles of {n} with sensor frames ({stats})"
+    );
+    let p = Percentiles::of(&lat.sensor_to_last);
+    assert!(
+        p.p99 <= DATA_TRIGGERED_P99_US,
+        "{test}: newest sensor frame to torque frames p99 {} us (limit {DATA_TRIGGERED_P99_US} us): {}",
+        p.p99,
+        lat.summary()
     );
 }
