@@ -10,7 +10,7 @@
 
 use std::io;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
@@ -69,12 +69,19 @@ impl RxLoop {
         self.queue.try_recv().ok()
     }
 
-    /// The oldest queued frame, waiting for one at most `timeout` (no wait for zero).
+    /// The oldest queued frame, waiting for one at most `timeout` (no wait for zero). Should
+    /// the receive thread be gone, the whole timeout is slept (no busy loop).
     pub fn next_within(&self, timeout: Duration) -> Option<RxItem> {
         if timeout.is_zero() {
-            self.try_next()
-        } else {
-            self.queue.recv_timeout(timeout).ok()
+            return self.try_next();
+        }
+        match self.queue.recv_timeout(timeout) {
+            Ok(item) => Some(item),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => {
+                std::thread::sleep(timeout);
+                None
+            }
         }
     }
 
@@ -180,5 +187,25 @@ mod tests {
             .iter()
             .all(|g| g.t_us + 1000 >= t0 && g.t_us <= tb.now_us()));
         assert_eq!(rx.stop().unwrap(), 6);
+    }
+
+    #[test]
+    fn next_within_waits_for_a_frame_or_the_timeout() {
+        let mut nodes = loopback::bus(2, Duration::from_millis(5));
+        let peer = nodes.pop().unwrap();
+        let me: Arc<dyn Transport> = Arc::new(nodes.pop().unwrap());
+        let rx = RxLoop::spawn("test-rx", me, Timebase::start(), 4).unwrap();
+        let t = std::time::Instant::now();
+        assert!(rx.next_within(Duration::from_millis(20)).is_none());
+        assert!(
+            t.elapsed() >= Duration::from_millis(20),
+            "waited the timeout"
+        );
+        assert!(rx.next_within(Duration::ZERO).is_none());
+        peer.send(&CanFrame::new(0x10, false, &[7]).unwrap())
+            .unwrap();
+        let got = rx.next_within(Duration::from_secs(5)).unwrap();
+        assert_eq!(got.frame.data(), [7]);
+        assert_eq!(rx.stop().unwrap(), 0);
     }
 }
