@@ -6,9 +6,11 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use crate::can::bus::{Access, BusInfo, JoinError};
 use crate::can::dbc::DbcWarning;
-use crate::can::map::{MapError, SignalMap};
-use crate::can::{DbcError, Network};
+use crate::can::map::{MapError, Output, SignalMap};
+use crate::can::map_buses::{self, BusDecl};
+use crate::can::{Bus, DbcError, Network};
 use crate::control::ControllerParams;
 use crate::daemon::GatewayParams;
 use crate::gateway::CoreParams;
@@ -168,17 +170,76 @@ pub enum NetworkError {
     Dbc(#[from] DbcError),
     #[error(transparent)]
     Map(#[from] MapError),
+    /// The map's buses cannot form one network.
+    #[error("{file}: [buses]: {error}")]
+    Buses { file: String, error: JoinError },
+    /// `--dbc` given where every bus of the map names its own DBC.
+    #[error("{file}: every bus in [buses] names its DBC, so --dbc is not used; leave it out or drop a bus's `dbc`")]
+    DbcUnused { file: String },
 }
 
-/// The network and the map ([`load_dbc`], [`load_map`]).
+/// The network and the map ([`load_dbc`], [`load_map`]). A map with a `[buses]` table names
+/// each bus's DBC (relative to the map file; a bus without `dbc` takes `dbc`, else the
+/// embedded network) and the network spans those buses; a bus whose `access` is not written
+/// is read-write when the map binds an output to it, else read only.
 pub fn load_network(
     dbc: Option<&Path>,
     map: Option<&Path>,
     wheel_radius_m: f64,
 ) -> Result<(Network, SignalMap), NetworkError> {
-    let net = load_dbc(dbc)?;
-    let map = load_map(map, &net, wheel_radius_m)?;
+    let Some(map_path) = map else {
+        let net = load_dbc(dbc)?;
+        let map = SignalMap::embedded(&net)?;
+        return Ok((net, map));
+    };
+    let file = map_path.display().to_string();
+    let text = std::fs::read_to_string(map_path).map_err(|error| MapError::Io {
+        file: file.clone(),
+        error,
+    })?;
+    let buses = map_buses::declared(&text, &file)?;
+    let mut net = if buses.is_empty() {
+        load_dbc(dbc)?
+    } else if dbc.is_some() && buses.iter().all(|b| b.dbc.is_some()) {
+        return Err(NetworkError::DbcUnused { file });
+    } else {
+        load_buses(&buses, map_path, dbc)?
+    };
+    let map = SignalMap::parse_for_vehicle(&text, &file, &net, wheel_radius_m)?;
+    for (k, decl) in buses.iter().enumerate() {
+        let bus = Bus(k as u8);
+        let sends = Output::ALL
+            .iter()
+            .any(|&o| net.messages[map.output(o).message].bus == bus);
+        if decl.access.is_none() && !sends {
+            net.set_access(bus, Access::Read);
+        }
+    }
     Ok((net, map))
+}
+
+/// One network of the DBCs of `buses`, in their order; a relative DBC path is taken from the
+/// directory of the map file `map_path`.
+fn load_buses(
+    buses: &[BusDecl],
+    map_path: &Path,
+    dbc: Option<&Path>,
+) -> Result<Network, NetworkError> {
+    let dir = map_path.parent().unwrap_or(Path::new(""));
+    let mut parts = Vec::with_capacity(buses.len());
+    for b in buses {
+        let part = match &b.dbc {
+            Some(d) => load_dbc(Some(&dir.join(d)))?,
+            None => load_dbc(dbc)?,
+        };
+        let mut info = BusInfo::new(&b.name, &part.source, b.access.unwrap_or_default());
+        info.iface = b.iface.clone();
+        parts.push((info, part));
+    }
+    Network::join(parts).map_err(|error| NetworkError::Buses {
+        file: map_path.display().to_string(),
+        error,
+    })
 }
 
 #[cfg(test)]

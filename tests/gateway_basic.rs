@@ -236,9 +236,13 @@ fn subscriptions_cover_inputs_and_own_ids() {
     let net = Network::embedded();
     let map = SignalMap::embedded(&net).unwrap();
     let gw = Gateway::new(&cfg.core(), net.clone(), map, Mode::Mpc).unwrap();
-    let subs = gw.subscriptions();
+    let subs = gw.subscriptions(Bus::MAIN);
     for m in &net.messages {
         assert!(subs.contains(&(m.id, m.extended)), "{}", m.name);
     }
+    assert!(
+        gw.subscriptions(Bus(1)).is_empty(),
+        "a bus the network does not have"
+    );
     assert_eq!(gw.tx_whitelist().entries().len(), 5);
 }

@@ -39,19 +39,19 @@ fn vehicle_side_of_the_loop_does_not_allocate() {
         Scenario::build(ScenarioName::Dlc, &cfg.vehicle, ScenarioOptions::default()).unwrap();
     let mut v = SimVehicle::new(&cfg.vehicle, &cfg.plant, scenario, &net, &map).unwrap();
     let mut gw = Gateway::new(&cfg.core(), net, map, Mode::Mpc).unwrap();
-    let mut rx: Vec<CanFrame> = Vec::with_capacity(32);
+    let mut rx: Vec<(Bus, CanFrame)> = Vec::with_capacity(32);
     let mut tx = TxFrames::default();
     let mut step = |v: &mut SimVehicle, gw: &mut Gateway, k: usize| {
         let t = v.time_us();
         rx.clear();
         v.emit(&mut rx);
-        for f in &rx {
-            gw.on_frame(t, Bus::MAIN, f);
+        for (bus, f) in &rx {
+            gw.on_frame(t, *bus, f);
         }
         if k % 5 == 0 {
             gw.cycle(t, 0, &mut tx);
-            for f in tx.as_slice() {
-                v.on_frame(f);
+            for (bus, f) in tx.iter() {
+                v.on_frame(bus, f);
             }
         }
         v.advance();

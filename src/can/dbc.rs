@@ -20,6 +20,7 @@
 use std::collections::HashMap;
 use std::sync::OnceLock;
 
+use super::bus::{Access, Bus, BusInfo, MAIN_BUS_NAME};
 use super::signal::{self, ByteOrder, Layout, Multiplex, Signal, ValueType};
 
 /// The vehicle network DBC shipped with tvgw, compiled in.
@@ -141,6 +142,8 @@ pub struct Message {
     pub len: usize,
     /// A CAN FD message (`VFrameFormat` `StandardCAN_FD` / `ExtendedCAN_FD`).
     pub fd: bool,
+    /// The bus it is on ([`Network::buses`]).
+    pub bus: Bus,
     /// Transmitting node (`Vector__XXX` when none).
     pub sender: String,
     /// [ms] `GenMsgCycleTime`, `None` for messages that are not sent cyclically.
@@ -349,21 +352,25 @@ impl Message {
 /// Marks an 11-bit identifier without a message.
 const NO_MESSAGE: u16 = u16::MAX;
 
-/// A compiled network: every message of a DBC.
+/// A compiled network: every message of a DBC, or of one DBC per bus
+/// ([`Network::join`](crate::can::bus)).
 #[derive(Clone, Debug)]
 pub struct Network {
-    /// Messages in DBC order.
+    /// Messages in DBC order (bus after bus).
     pub messages: Vec<Message>,
     /// Node names (`BU_`).
     pub nodes: Vec<String>,
-    /// Where the DBC came from (file name), for messages.
+    /// Where the DBC came from (file name, or each bus's), for messages.
     pub source: String,
-    /// Message index per 11-bit identifier (`NO_MESSAGE` where none): one load per lookup on
-    /// the receive path.
-    by_std_id: Box<[u16; 2048]>,
-    /// Extended identifiers, sorted, for a binary search.
-    by_ext_id: Vec<(u32, usize)>,
-    by_name: HashMap<String, usize>,
+    /// The buses, by [`Bus`] index: one for a network compiled from one DBC.
+    pub buses: Vec<BusInfo>,
+    /// Per bus, the message index per 11-bit identifier (`NO_MESSAGE` where none): one load
+    /// per lookup on the receive path.
+    by_std_id: Vec<Box<[u16; 2048]>>,
+    /// Extended identifiers by (bus, identifier), sorted, for a binary search.
+    by_ext_id: Vec<(u8, u32, usize)>,
+    /// Every message of a name (one per bus at most).
+    by_name: HashMap<String, Vec<usize>>,
 }
 
 impl Network {
@@ -405,22 +412,81 @@ impl Network {
             .clone()
     }
 
-    /// Index of the message with this identifier.
+    /// Index of the message with this identifier on the first bus ([`Bus::MAIN`], the only
+    /// one of a network compiled from one DBC); [`Network::message_on`] for another bus.
     pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
+        self.message_on(Bus::MAIN, id, extended)
+    }
+
+    /// Index of the message with this identifier on `bus`.
+    pub fn message_on(&self, bus: Bus, id: u32, extended: bool) -> Option<usize> {
         if extended {
             self.by_ext_id
-                .binary_search_by_key(&id, |&(k, _)| k)
+                .binary_search_by_key(&(bus.0, id), |&(b, k, _)| (b, k))
                 .ok()
-                .map(|p| self.by_ext_id[p].1)
+                .map(|p| self.by_ext_id[p].2)
         } else {
-            let i = *self.by_std_id.get(usize::try_from(id).ok()?)?;
+            let table = self.by_std_id.get(bus.index())?;
+            let i = *table.get(usize::try_from(id).ok()?)?;
             (i != NO_MESSAGE).then_some(usize::from(i))
         }
     }
 
-    /// Index of the message called `name`.
+    /// Index of the message called `name` (`BUS.NAME` where several buses have one of that
+    /// name); [`Network::message_named`] says why there is none.
     pub fn message_by_name(&self, name: &str) -> Option<usize> {
-        self.by_name.get(name).copied()
+        match self.by_name.get(name).map(Vec::as_slice) {
+            Some([m]) => Some(*m),
+            Some(_) => None,
+            None if name.contains('.') => self.message_named(name).ok(),
+            None => None,
+        }
+    }
+
+    /// Every message called `name`, one per bus at most.
+    pub(crate) fn messages_called<'a>(&'a self, name: &str) -> impl Iterator<Item = usize> + 'a {
+        self.by_name.get(name).into_iter().flatten().copied()
+    }
+
+    /// A network of messages already checked per bus (each bus's identifiers and names
+    /// distinct), with its lookup tables.
+    pub(crate) fn from_buses(
+        messages: Vec<Message>,
+        nodes: Vec<String>,
+        buses: Vec<BusInfo>,
+    ) -> Network {
+        let mut by_std_id = vec![Box::new([NO_MESSAGE; 2048]); buses.len()];
+        let mut by_ext_id = Vec::new();
+        let mut by_name: HashMap<String, Vec<usize>> = HashMap::new();
+        for (i, m) in messages.iter().enumerate() {
+            if m.extended {
+                by_ext_id.push((m.bus.0, m.id, i));
+            } else if let Some(slot) = by_std_id
+                .get_mut(m.bus.index())
+                .and_then(|t| t.get_mut(m.id as usize))
+            {
+                *slot = i as u16;
+            }
+            by_name.entry(m.name.clone()).or_default().push(i);
+        }
+        by_ext_id.sort_unstable();
+        let source = match buses.as_slice() {
+            [one] => one.source.clone(),
+            several => several
+                .iter()
+                .map(|b| format!("{} (bus {})", b.source, b.name))
+                .collect::<Vec<_>>()
+                .join(", "),
+        };
+        Network {
+            messages,
+            nodes,
+            source,
+            buses,
+            by_std_id,
+            by_ext_id,
+            by_name,
+        }
     }
 
     /// Build the lookup tables; used by the compiler. A message whose identifier or name is
@@ -476,24 +542,8 @@ impl Network {
                 ),
             });
         }
-        let mut by_std_id = Box::new([NO_MESSAGE; 2048]);
-        let mut by_ext_id = Vec::new();
-        for (&(id, extended), &i) in &by_id {
-            if extended {
-                by_ext_id.push((id, i));
-            } else if let Some(slot) = by_std_id.get_mut(id as usize) {
-                *slot = i as u16;
-            }
-        }
-        by_ext_id.sort_unstable();
-        Ok(Network {
-            messages: kept,
-            nodes,
-            source: source.to_string(),
-            by_std_id,
-            by_ext_id,
-            by_name,
-        })
+        let bus = BusInfo::new(MAIN_BUS_NAME, source, Access::ReadWrite);
+        Ok(Network::from_buses(kept, nodes, vec![bus]))
     }
 }
 
@@ -528,6 +578,7 @@ pub(crate) fn new_message(
         extended,
         len,
         fd,
+        bus: Bus::MAIN,
         sender,
         cycle_time_ms,
         signals,

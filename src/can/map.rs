@@ -17,8 +17,10 @@ use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
+use super::bus::Access;
 use super::dbc::{Message, Network};
 use super::e2e::Scheme;
+use super::map_buses::{self, BusEntry};
 use super::map_messages::{self, MessageEntry};
 use super::qualifier::RawValues;
 pub use super::qualifier::{Qualifier, MAX_QUALIFIERS};
@@ -251,6 +253,10 @@ struct MapFile {
     outputs: BTreeMap<String, Entry>,
     #[serde(default)]
     messages: BTreeMap<String, MessageEntry>,
+    /// Read by `crate::config` before the map is bound (`map_buses::declared`); checked here
+    /// too, so that a bad entry is an error whoever reads the file.
+    #[serde(default)]
+    buses: BTreeMap<String, BusEntry>,
 }
 
 #[derive(Deserialize)]
@@ -303,6 +309,7 @@ impl SignalMap {
             file: source.to_string(),
             detail: e.to_string(),
         })?;
+        map_buses::check(&file.buses, source)?;
         let ctx = BindCtx {
             file: source,
             net,
@@ -426,7 +433,20 @@ impl BindCtx<'_> {
                     "`valid_if` qualifies inputs only".to_string(),
                 ));
             }
-            outputs[output.index()] = Some(self.bind("outputs", key, entry, output.quantity())?);
+            let b = self.bind("outputs", key, entry, output.quantity())?;
+            let bus = self.net.messages[b.message].bus;
+            if let Some(info) = self.net.bus(bus).filter(|i| i.access == Access::Read) {
+                return Err(binding_error(
+                    self.file,
+                    "outputs",
+                    key,
+                    format!(
+                        "message {} is on bus {}, which is read only (`[buses.{}] access = \"read\"`): tvgw sends only on a bus it may write",
+                        entry.message, info.name, info.name
+                    ),
+                ));
+            }
+            outputs[output.index()] = Some(b);
         }
         Output::ALL
             .iter()
@@ -464,14 +484,9 @@ impl BindCtx<'_> {
         quantity: Quantity,
     ) -> Result<Binding, MapError> {
         let (file, net) = (self.file, self.net);
-        let message = net.message_by_name(&e.message).ok_or_else(|| {
-            binding_error(
-                file,
-                section,
-                key,
-                format!("message {} is not in {}", e.message, net.source),
-            )
-        })?;
+        let message = net
+            .message_named(&e.message)
+            .map_err(|why| binding_error(file, section, key, why.to_string()))?;
         let msg = &net.messages[message];
         let signal = msg.signal_index(&e.signal).ok_or_else(|| {
             binding_error(

@@ -355,11 +355,11 @@ pub(crate) fn declared(
 ) -> Result<Vec<Option<Scheme>>, MapError> {
     let mut out = vec![None; net.messages.len()];
     for (name, entry) in table {
-        let m = net.message_by_name(name).ok_or_else(|| MapError::Binding {
+        let m = net.message_named(name).map_err(|why| MapError::Binding {
             file: file.to_string(),
             section: "messages",
             key: name.clone(),
-            detail: format!("message {name} is not in {}", net.source),
+            detail: why.to_string(),
         })?;
         let ctx = Ctx {
             file,

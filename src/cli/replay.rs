@@ -120,7 +120,7 @@ fn read_log(input: impl BufRead, own: &OwnFrames) -> (Vec<Item>, usize, String) 
             in_cycle = false;
             continue;
         }
-        if own.is_ours(f.raw_id(), f.is_extended()) {
+        if own.is_ours(Bus::MAIN, f.raw_id(), f.is_extended()) {
             // A cycle's frames are consecutive and each identifier appears once in it; a
             // repeated identifier begins the next cycle (back-to-back cycles of a late
             // gateway have no input frames between them).
@@ -156,7 +156,7 @@ const TORQUE: [Output; 4] = [
 /// gateway uses it for that field and for FAULT_DEADLINE (over one period), so a saturated
 /// value with FAULT_DEADLINE set stands for "more than a period".
 fn cycle_time_us(own: &mut OwnFrames, f: &CanFrame, period_us: u64) -> Option<u32> {
-    let d = own.decode(f)?;
+    let d = own.decode(Bus::MAIN, f)?;
     let v = d.get(Output::StatusCycleTimeUs)?;
     let us = (v.is_finite() && v >= 0.0).then(|| v.round().min(f64::from(u32::MAX)) as u32)?;
     let faults = d.get(Output::StatusFaults).unwrap_or(f64::NAN);
@@ -267,14 +267,14 @@ impl Replay<'_> {
         let cmp = &mut self.cmp;
         let mut replayed = [None; 4];
         for f in self.tx.as_slice() {
-            if let Some(d) = self.own.decode(f) {
+            if let Some(d) = self.own.decode(Bus::MAIN, f) {
                 for (w, &o) in TORQUE.iter().enumerate() {
                     replayed[w] = d.get(o).or(replayed[w]);
                 }
             }
         }
         for f in recorded {
-            let Some(d) = self.own.decode(f) else {
+            let Some(d) = self.own.decode(Bus::MAIN, f) else {
                 continue;
             };
             for (w, &o) in TORQUE.iter().enumerate() {

@@ -19,7 +19,7 @@ use tvgw::config::Config;
 use tvgw::control::Preset;
 use tvgw::daemon::systemd::Systemd;
 use tvgw::daemon::{self, record, DaemonOptions, DaemonReport};
-use tvgw::gateway::Gateway;
+use tvgw::gateway::{Bus, Gateway};
 use tvgw::rt::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::rt::Transport;
 
@@ -133,7 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// frames on, own frames not looped back; `recv` returns after `poll_us` [us] at most.
 fn open_bus(iface: &str, gateway: &Gateway, poll_us: u32) -> anyhow::Result<Arc<dyn Transport>> {
     let filters: Vec<IdFilter> = gateway
-        .subscriptions()
+        .subscriptions(Bus::MAIN)
         .into_iter()
         .map(|(id, extended)| IdFilter { id, extended })
         .collect();

@@ -11,7 +11,7 @@ use std::time::Duration;
 use anyhow::Context;
 
 use tvgw::config::Config;
-use tvgw::gateway::OwnFrames;
+use tvgw::gateway::{Bus, OwnFrames};
 use tvgw::rt::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::rt::Transport;
 use tvgw::sim::closed_loop::SimVehicle;
@@ -86,7 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     // One socket: the gateway's frames (torque requests, status) in; the input frames out.
     let filters: Vec<IdFilter> = OwnFrames::new(&net, &map)
-        .ids()
+        .ids_on(Bus::MAIN)
         .map(|(id, extended)| IdFilter { id, extended })
         .collect();
     let bus: Arc<dyn Transport> = Arc::new(CanBus::open(

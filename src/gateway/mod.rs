@@ -61,16 +61,9 @@ use crate::safety::{
 };
 use crate::vehicle::{ParamError, VehicleParams};
 
-/// A CAN bus of the gateway's network, by index: frames in say which bus they arrived on,
-/// frames out which bus they go to. Today's network has one bus, [`Bus::MAIN`]; one that
-/// spans a chassis and a powertrain bus numbers them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct Bus(pub u8);
-
-impl Bus {
-    /// The network's one bus.
-    pub const MAIN: Bus = Bus(0);
-}
+/// A CAN bus of the gateway's network: frames in say which bus they arrived on, frames out
+/// which bus they go to (`can::bus`).
+pub use crate::can::Bus;
 
 /// What the gateway is built from besides the network and the map: the `[vehicle]`,
 /// `[controller]` and `[safety]` sections of the configuration, nothing else.
@@ -120,12 +113,12 @@ pub enum GatewayError {
     /// A message the gateway receives or sends has no E2E scheme in the map.
     #[error("{file}: message {message} has no E2E scheme: the signal map declares one per message (or `e2e = \"none\"`)")]
     NotProtected { file: String, message: String },
-    /// An output is bound to a CAN FD message; the gateway sends classic frames only.
-    #[error("{file}: output message {message} is CAN FD ({len} bytes); tvgw sends classic CAN frames only")]
-    FdOutput {
+    /// An output is bound to a message of a bus tvgw only reads.
+    #[error("{file}: output message {message} is on bus {bus}, which tvgw only reads")]
+    OutputOnReadOnlyBus {
         file: String,
         message: String,
-        len: usize,
+        bus: String,
     },
     /// The map binds an input to a message the gateway sends itself.
     #[error("{file}: input {input} is bound to {message}, which tvgw sends itself")]
@@ -212,7 +205,7 @@ impl Gateway {
     pub fn on_frame(&mut self, now_us: u64, bus: Bus, frame: &CanFrame) {
         let c = &mut self.counters;
         c.frames += 1;
-        if bus != Bus::MAIN {
+        if self.network.bus(bus).is_none() {
             // No such bus in the network: nothing on it is known.
             c.unknown_id += 1;
         } else if frame.is_error() {
@@ -221,11 +214,11 @@ impl Gateway {
             c.remote_frames += 1;
         } else if self
             .supervisor
-            .sent_by_another(frame.raw_id(), frame.is_extended())
+            .sent_by_another(bus, frame.raw_id(), frame.is_extended())
         {
             c.tx_conflict += 1;
         } else {
-            self.rx.on_frame(&self.network, now_us, frame, c);
+            self.rx.on_frame(&self.network, now_us, bus, frame, c);
         }
     }
 
@@ -369,22 +362,28 @@ impl Gateway {
         self.period_us
     }
 
-    /// (identifier, extended) of every frame the gateway must see: the messages it reads
-    /// and its own transmit identifiers (to detect another sender on them). For kernel
-    /// filters.
-    pub fn subscriptions(&self) -> Vec<(u32, bool)> {
-        let mut v: Vec<(u32, bool)> = self.rx.ids(&self.network).collect();
+    /// (identifier, extended) of every frame the gateway must see on `bus`: the messages it
+    /// reads there and its own transmit identifiers there (to detect another sender on
+    /// them). For kernel filters.
+    pub fn subscriptions(&self, bus: Bus) -> Vec<(u32, bool)> {
+        let mut v: Vec<(u32, bool)> = self.rx.ids_on(&self.network, bus).collect();
         v.extend(
             self.tx
                 .whitelist()
                 .entries()
                 .iter()
-                .map(|&(id, e, _)| (id, e)),
+                .filter(|&&(b, ..)| b == bus)
+                .map(|&(_, id, e, _)| (id, e)),
         );
         v
     }
 
-    /// (identifier, extended, length) of every frame the gateway may send.
+    /// Whether the gateway receives anything on `bus`, or sends there.
+    pub fn uses_bus(&self, bus: Bus) -> bool {
+        !self.subscriptions(bus).is_empty()
+    }
+
+    /// (bus, identifier, extended, length) of every frame the gateway may send.
     pub fn tx_whitelist(&self) -> &TxWhitelist {
         self.tx.whitelist()
     }

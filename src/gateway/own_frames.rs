@@ -8,7 +8,7 @@
 
 use crate::can::e2e::Scheme;
 use crate::can::map::{Binding, Output, SignalMap};
-use crate::can::{CanFrame, Message, Network};
+use crate::can::{Bus, CanFrame, Message, Network};
 
 /// Number of logical outputs.
 const OUTPUTS: usize = Output::ALL.len();
@@ -87,29 +87,36 @@ impl OwnFrames {
         self.messages.iter().map(|m| m.index)
     }
 
-    /// (identifier, extended) of every message we send.
-    pub fn ids(&self) -> impl Iterator<Item = (u32, bool)> + '_ {
+    /// (bus, identifier, extended) of every message we send.
+    pub fn ids(&self) -> impl Iterator<Item = (Bus, u32, bool)> + '_ {
         self.messages
             .iter()
-            .map(|m| (m.message.id, m.message.extended))
+            .map(|m| (m.message.bus, m.message.id, m.message.extended))
     }
 
-    /// Whether a frame with this identifier is one of ours.
-    pub fn is_ours(&self, id: u32, extended: bool) -> bool {
-        self.ids().any(|k| k == (id, extended))
+    /// (identifier, extended) of every message we send on `bus`.
+    pub fn ids_on(&self, bus: Bus) -> impl Iterator<Item = (u32, bool)> + '_ {
+        self.ids()
+            .filter(move |&(b, ..)| b == bus)
+            .map(|(_, id, e)| (id, e))
     }
 
-    /// `frame` decoded, when it is one of ours and its payload decodes (its E2E verdict is in
-    /// [`OwnFrame::counter`]).
-    pub fn decode(&mut self, frame: &CanFrame) -> Option<OwnFrame> {
+    /// Whether a frame with this identifier on `bus` is one of ours.
+    pub fn is_ours(&self, bus: Bus, id: u32, extended: bool) -> bool {
+        self.ids().any(|k| k == (bus, id, extended))
+    }
+
+    /// `frame`, received on `bus`, decoded, when it is one of ours and its payload decodes
+    /// (its E2E verdict is in [`OwnFrame::counter`]).
+    pub fn decode(&mut self, bus: Bus, frame: &CanFrame) -> Option<OwnFrame> {
         if frame.is_error() || frame.is_remote() {
             return None;
         }
-        let key = (frame.raw_id(), frame.is_extended());
+        let key = (bus, frame.raw_id(), frame.is_extended());
         let m = self
             .messages
             .iter()
-            .find(|m| (m.message.id, m.message.extended) == key)?;
+            .find(|m| (m.message.bus, m.message.id, m.message.extended) == key)?;
         let values = &mut self.scratch[..m.message.signals.len()];
         m.message.decode(frame.data(), values).ok()?;
         let verdict = m.e2e.verify(&m.message, frame.data());
@@ -152,24 +159,30 @@ mod tests {
         );
         let b = map.output(Output::TorqueRequestRl);
         let msg = &net.messages[b.message];
-        assert!(own.is_ours(msg.id, msg.extended));
-        assert!(!own.is_ours(msg.id, !msg.extended));
+        assert!(own.is_ours(Bus::MAIN, msg.id, msg.extended));
+        assert!(!own.is_ours(Bus::MAIN, msg.id, !msg.extended));
+        assert!(!own.is_ours(Bus(1), msg.id, msg.extended));
         let mut v = vec![f64::NAN; msg.signals.len()];
         v[b.signal] = b.from_si(-123.4);
         let mut data = [0u8; 8];
         msg.encode(&v, &mut data).unwrap();
         e2e::protect(msg, 7, &mut data).unwrap();
         let f = CanFrame::new(msg.id, msg.extended, &data[..msg.len]).unwrap();
-        let d = own.decode(&f).unwrap();
+        let d = own.decode(Bus::MAIN, &f).unwrap();
         assert_eq!(d.counter, Some(7));
         assert!(d.e2e_ok);
         assert!((d.get(Output::TorqueRequestRl).unwrap() + 123.4).abs() < 0.05);
         assert_eq!(d.get(Output::TorqueRequestFl), None);
         data[1] ^= 0x10;
         let bad = CanFrame::new(msg.id, msg.extended, &data[..msg.len]).unwrap();
-        let broken = own.decode(&bad).unwrap();
+        let broken = own.decode(Bus::MAIN, &bad).unwrap();
         assert!(!broken.e2e_ok && broken.counter.is_none(), "E2E broken");
         let other = CanFrame::new(0x7FF, false, &[0; 8]).unwrap();
-        assert_eq!(own.decode(&other), None);
+        assert_eq!(own.decode(Bus::MAIN, &other), None);
+        assert_eq!(
+            own.decode(Bus(1), &f),
+            None,
+            "our identifier on another bus"
+        );
     }
 }

@@ -11,7 +11,7 @@ use crate::safety::rx::{CounterVerdict, FrameCheck, RxCheck, RxExpect, RxReject}
 use crate::safety::{Reception, SafetyParams, Verdict};
 
 use super::own_frames::OwnFrames;
-use super::{Counters, GatewayError, MessageCounters};
+use super::{Bus, Counters, GatewayError, MessageCounters};
 
 /// One received message: its checks, where its values live, which inputs it carries.
 #[derive(Clone, Debug)]
@@ -146,18 +146,31 @@ impl RxStore {
             .collect()
     }
 
-    /// (identifier, extended) of every message it receives.
-    pub fn ids<'a>(&'a self, net: &'a Network) -> impl Iterator<Item = (u32, bool)> + 'a {
-        self.slots.iter().map(move |s| {
-            let m = &net.messages[s.message];
-            (m.id, m.extended)
-        })
+    /// (identifier, extended) of every message it receives on `bus`.
+    pub fn ids_on<'a>(
+        &'a self,
+        net: &'a Network,
+        bus: Bus,
+    ) -> impl Iterator<Item = (u32, bool)> + 'a {
+        self.slots
+            .iter()
+            .map(move |s| &net.messages[s.message])
+            .filter(move |m| m.bus == bus)
+            .map(|m| (m.id, m.extended))
     }
 
-    /// A data frame (not one of ours) received at `now_us` [us]: length, E2E and counter
-    /// checks, decode, store. A frame that fails any check changes none of the stored values.
-    pub fn on_frame(&mut self, net: &Network, now_us: u64, frame: &CanFrame, c: &mut Counters) {
-        let Some(m) = net.message_index(frame.raw_id(), frame.is_extended()) else {
+    /// A data frame (not one of ours) received on `bus` at `now_us` [us]: length (and CAN FD
+    /// or classic, as the DBC says), E2E and counter checks, decode, store. A frame that fails
+    /// any check changes none of the stored values.
+    pub fn on_frame(
+        &mut self,
+        net: &Network,
+        now_us: u64,
+        bus: Bus,
+        frame: &CanFrame,
+        c: &mut Counters,
+    ) {
+        let Some(m) = net.message_on(bus, frame.raw_id(), frame.is_extended()) else {
             c.unknown_id += 1;
             return;
         };
@@ -170,7 +183,7 @@ impl RxStore {
         let count = &mut c.messages[s];
         let data = frame.data();
         let n = msg.signals.len();
-        let check = if data.len() != msg.len {
+        let check = if data.len() != msg.len || frame.is_fd() != msg.fd {
             FrameCheck::BadLength
         } else {
             match slot.e2e.verify(msg, data) {

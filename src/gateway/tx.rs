@@ -3,8 +3,9 @@
 //! identifiers only.
 
 use crate::can::e2e::Scheme;
+use crate::can::frame::{CANFD_BRS, CANFD_MAX_LEN};
 use crate::can::map::{Output, SignalMap};
-use crate::can::{CanFrame, Network};
+use crate::can::{CanFrame, Message, Network};
 use crate::control::Outputs;
 use crate::safety::{State, TxWhitelist};
 
@@ -88,10 +89,11 @@ impl Sent<'_> {
     }
 }
 
-/// One transmitted message, its E2E scheme and counter.
+/// One transmitted message, its bus, its E2E scheme and counter.
 #[derive(Clone, Debug)]
 struct TxSlot {
     message: usize,
+    bus: Bus,
     counter: u8,
     e2e: Scheme,
 }
@@ -105,14 +107,15 @@ pub(super) struct TxSide {
 }
 
 impl TxSide {
-    /// The messages of `own`, each with its E2E scheme from `map` and a classic frame; one
-    /// cycle sends at most [`MAX_TX_FRAMES`].
+    /// The messages of `own`, each with its E2E scheme from `map`, on its bus, which must be
+    /// one tvgw may write; one cycle sends at most [`MAX_TX_FRAMES`].
     pub fn new(net: &Network, map: &SignalMap, own: &OwnFrames) -> Result<TxSide, GatewayError> {
         let slots = own
             .messages()
             .map(|message| {
                 Ok(TxSlot {
                     message,
+                    bus: net.messages[message].bus,
                     counter: 0,
                     e2e: super::scheme_of(net, map, message)?,
                 })
@@ -124,14 +127,14 @@ impl TxSide {
         let mut whitelist = TxWhitelist::default();
         for t in &slots {
             let msg = &net.messages[t.message];
-            if msg.len > 8 {
-                return Err(GatewayError::FdOutput {
+            if !net.writable(t.bus) {
+                return Err(GatewayError::OutputOnReadOnlyBus {
                     file: net.source.clone(),
                     message: msg.name.clone(),
-                    len: msg.len,
+                    bus: net.bus(t.bus).map_or_else(String::new, |b| b.name.clone()),
                 });
             }
-            whitelist.allow(msg.id, msg.extended, msg.len);
+            whitelist.allow(t.bus, msg.id, msg.extended, msg.len);
         }
         let max_signals = net.messages.iter().map(|m| m.signals.len()).max();
         Ok(TxSide {
@@ -149,13 +152,14 @@ impl TxSide {
             .map(|t| t.message)
     }
 
-    /// (identifier, extended, length) of every frame we may send.
+    /// (bus, identifier, extended, length) of every frame we may send.
     pub fn whitelist(&self) -> &TxWhitelist {
         &self.whitelist
     }
 
     /// Encode `sent` into `out`; a value the encoder clamps and a frame it cannot build or
-    /// the whitelist refuses are counted.
+    /// the whitelist refuses are counted. A frame for a bus tvgw only reads is never put
+    /// into `out` (the constructor refuses such a map; this holds whatever the map).
     pub fn encode(
         &mut self,
         net: &Network,
@@ -174,7 +178,7 @@ impl TxSide {
                     values[b.signal] = b.from_si(sent.value(o));
                 }
             }
-            let mut data = [0u8; 8];
+            let mut data = [0u8; CANFD_MAX_LEN];
             match msg.encode(values, &mut data) {
                 Ok(report) => counters.tx_clamped += report.clamped as u64,
                 Err(_) => {
@@ -187,13 +191,27 @@ impl TxSide {
                 continue;
             }
             t.counter = t.e2e.next_counter(t.counter);
-            let len = msg.len.min(8);
-            match CanFrame::new(msg.id, msg.extended, &data[..len]) {
-                Some(f) if self.whitelist.allows(msg.id, msg.extended, len) => {
-                    out.push(Bus::MAIN, f)
+            let frame = data_frame(msg, &data);
+            match frame {
+                Some(f)
+                    if net.writable(t.bus)
+                        && self.whitelist.allows(t.bus, msg.id, msg.extended, msg.len) =>
+                {
+                    out.push(t.bus, f)
                 }
                 _ => counters.tx_blocked += 1,
             }
         }
+    }
+}
+
+/// The frame of `msg` with its first `msg.len` bytes of `data`: a CAN FD frame (bit rate
+/// switch on) where the DBC says so, else a classic one.
+pub(crate) fn data_frame(msg: &Message, data: &[u8]) -> Option<CanFrame> {
+    let payload = data.get(..msg.len)?;
+    if msg.fd {
+        CanFrame::new_fd(msg.id, msg.extended, payload, CANFD_BRS)
+    } else {
+        CanFrame::new(msg.id, msg.extended, payload)
     }
 }

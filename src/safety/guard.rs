@@ -26,6 +26,7 @@
 use super::state::State;
 use super::SafetyParams;
 use crate::can::status;
+use crate::can::Bus;
 
 /// The guard's two derived limits, on the `[safety]` section itself.
 impl SafetyParams {
@@ -244,10 +245,11 @@ impl Guard {
     }
 }
 
-/// The frames we may send: (raw ID, extended, length). Fixed capacity, no allocation.
+/// The frames we may send: (bus, raw ID, extended, length). Fixed capacity, no allocation.
+/// Per bus: an identifier we send on one bus is another message on another bus.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TxWhitelist {
-    entries: [(u32, bool, usize); TxWhitelist::CAPACITY],
+    entries: [(Bus, u32, bool, usize); TxWhitelist::CAPACITY],
     len: usize,
 }
 
@@ -256,29 +258,30 @@ impl TxWhitelist {
     pub const CAPACITY: usize = 16;
 
     /// Add an entry; `false` when full.
-    pub fn allow(&mut self, id: u32, extended: bool, len: usize) -> bool {
+    pub fn allow(&mut self, bus: Bus, id: u32, extended: bool, len: usize) -> bool {
         if self.len == Self::CAPACITY {
             return false;
         }
-        self.entries[self.len] = (id, extended, len);
+        self.entries[self.len] = (bus, id, extended, len);
         self.len += 1;
         true
     }
 
-    /// Whether a frame with this ID and length may be sent.
-    pub fn allows(&self, id: u32, extended: bool, len: usize) -> bool {
-        self.entries[..self.len].contains(&(id, extended, len))
+    /// Whether a frame with this ID and length may be sent on `bus`.
+    pub fn allows(&self, bus: Bus, id: u32, extended: bool, len: usize) -> bool {
+        self.entries[..self.len].contains(&(bus, id, extended, len))
     }
 
-    /// Whether `id` is one of ours (any length): seeing it from another node is a conflict.
-    pub fn is_ours(&self, id: u32, extended: bool) -> bool {
+    /// Whether `id` on `bus` is one of ours (any length): seeing it from another node is a
+    /// conflict.
+    pub fn is_ours(&self, bus: Bus, id: u32, extended: bool) -> bool {
         self.entries[..self.len]
             .iter()
-            .any(|&(i, e, _)| i == id && e == extended)
+            .any(|&(b, i, e, _)| b == bus && i == id && e == extended)
     }
 
     /// The entries.
-    pub fn entries(&self) -> &[(u32, bool, usize)] {
+    pub fn entries(&self) -> &[(Bus, u32, bool, usize)] {
         &self.entries[..self.len]
     }
 }
@@ -461,16 +464,22 @@ mod tests {
     #[test]
     fn whitelist() {
         let mut w = TxWhitelist::default();
-        assert!(w.allow(0x100, false, 8));
-        assert!(w.allows(0x100, false, 8));
-        assert!(!w.allows(0x100, false, 7));
-        assert!(!w.allows(0x100, true, 8));
-        assert!(!w.allows(0x101, false, 8));
-        assert!(w.is_ours(0x100, false));
+        let pt = Bus(1);
+        assert!(w.allow(pt, 0x100, false, 8));
+        assert!(w.allows(pt, 0x100, false, 8));
+        assert!(!w.allows(pt, 0x100, false, 7));
+        assert!(!w.allows(pt, 0x100, true, 8));
+        assert!(!w.allows(pt, 0x101, false, 8));
+        assert!(!w.allows(Bus(0), 0x100, false, 8), "another bus");
+        assert!(w.is_ours(pt, 0x100, false));
+        assert!(
+            !w.is_ours(Bus(0), 0x100, false),
+            "another bus, another message"
+        );
         for i in 1..TxWhitelist::CAPACITY as u32 {
-            assert!(w.allow(0x200 + i, false, 8));
+            assert!(w.allow(pt, 0x200 + i, false, 8));
         }
-        assert!(!w.allow(0x300, false, 8));
+        assert!(!w.allow(pt, 0x300, false, 8));
         assert_eq!(w.entries().len(), TxWhitelist::CAPACITY);
     }
 }

@@ -29,6 +29,7 @@ use super::state::{Conditions, State, StateMachine};
 use super::SafetyParams;
 use crate::can::map::sensor_group;
 use crate::can::status;
+use crate::can::Bus;
 
 /// Sensor groups (`can::map::sensor_group` bits) without which yaw control is off. The
 /// friction estimate is optional: a configured default replaces it.
@@ -183,10 +184,11 @@ impl Supervisor {
         }
     }
 
-    /// A received frame's identifier: `true` when it is one of ours, i.e. another node sends
-    /// in our name. The conflict latches FAULT at the next step; the frame must be ignored.
-    pub fn sent_by_another(&mut self, id: u32, extended: bool) -> bool {
-        let ours = self.own.is_ours(id, extended);
+    /// A received frame's identifier and bus: `true` when it is one of ours on that bus, i.e.
+    /// another node sends in our name. The conflict latches FAULT at the next step; the frame
+    /// must be ignored.
+    pub fn sent_by_another(&mut self, bus: Bus, id: u32, extended: bool) -> bool {
+        let ours = self.own.is_ours(bus, id, extended);
         self.tx_conflict |= ours;
         ours
     }
@@ -261,7 +263,7 @@ mod tests {
 
     fn sup() -> Supervisor {
         let mut own = TxWhitelist::default();
-        own.allow(0x100, false, 8);
+        own.allow(Bus::MAIN, 0x100, false, 8);
         Supervisor::new(&SafetyParams::default(), own)
     }
 
@@ -381,12 +383,16 @@ mod tests {
     fn fatal_causes_latch_with_the_fault() {
         let mut s = sup();
         s.step(&good());
-        assert!(!s.sent_by_another(0x101, false));
+        assert!(!s.sent_by_another(Bus::MAIN, 0x101, false));
         assert!(
-            !s.sent_by_another(0x100, true),
+            !s.sent_by_another(Bus::MAIN, 0x100, true),
             "another format is another identifier"
         );
-        assert!(s.sent_by_another(0x100, false));
+        assert!(
+            !s.sent_by_another(Bus(1), 0x100, false),
+            "another bus is another message"
+        );
+        assert!(s.sent_by_another(Bus::MAIN, 0x100, false));
         for _ in 0..100 {
             let v = s.step(&good());
             assert_eq!((v.state, v.faults), (State::Fault, status::FAULT_TX_SPOOF));

@@ -17,8 +17,11 @@
 use super::sensors::Readings;
 use crate::can::e2e::Scheme;
 use crate::can::map::{Input, Output, SignalMap};
-use crate::can::{CanFrame, Network};
+use crate::can::{Bus, CanFrame, Network};
 use crate::gateway::OwnFrames;
+
+/// A frame and the bus it is on.
+pub type BusFrame = (Bus, CanFrame);
 
 /// [s] cycle time assumed for a message without `GenMsgCycleTime` (the default of
 /// `[safety] default_period_s`, what the gateway expects of such a message).
@@ -56,8 +59,8 @@ struct TxSlot {
 #[derive(Clone, Copy, Debug)]
 struct Inverter {
     output: Output,
-    /// Its request message's identifier.
-    id: (u32, bool),
+    /// Its request message's bus and identifier.
+    id: (Bus, u32, bool),
     timeout_s: f64,
     torque_nm: f64,
     last_s: f64,
@@ -179,7 +182,7 @@ impl SensorBus {
         ];
         let mut inverters = [Inverter {
             output: Output::TorqueRequestFl,
-            id: (0, false),
+            id: (Bus::MAIN, 0, false),
             timeout_s: 0.0,
             torque_nm: 0.0,
             last_s: f64::NEG_INFINITY,
@@ -195,7 +198,7 @@ impl SensorBus {
                 return Err(BusError::NotProtected(msg.name.clone()));
             }
             inv.output = o;
-            inv.id = (msg.id, msg.extended);
+            inv.id = (msg.bus, msg.id, msg.extended);
             // Half a period of margin so that a frame exactly on time never times out.
             inv.timeout_s = (f64::from(timeout_cycles) + 0.5) * period_s(net, b.message);
         }
@@ -223,8 +226,9 @@ impl SensorBus {
             .fold(0, |m, s| m | s.groups)
     }
 
-    /// Append every input frame due at `now_s`, built from `readings`, to `out`.
-    pub fn poll(&mut self, now_s: f64, readings: &Readings, out: &mut Vec<CanFrame>) {
+    /// Append every input frame due at `now_s`, built from `readings`, to `out`, each with
+    /// its message's bus.
+    pub fn poll(&mut self, now_s: f64, readings: &Readings, out: &mut Vec<BusFrame>) {
         for slot in &mut self.tx {
             if now_s + 1e-9 < slot.next_s {
                 continue;
@@ -253,24 +257,24 @@ impl SensorBus {
             }
             slot.counter = slot.e2e.next_counter(slot.counter);
             if let Some(f) = CanFrame::new(msg.id, msg.extended, &data[..msg.len]) {
-                out.push(f);
+                out.push((msg.bus, f));
                 self.counters.sent += 1;
             }
         }
     }
 
-    /// Offer a received frame to the inverters; returns whether one accepted it. Each
-    /// inverter takes its request only with a valid CRC, a counter other than the last one it
-    /// took, and a finite value.
-    pub fn on_frame(&mut self, now_s: f64, frame: &CanFrame) -> bool {
+    /// Offer a frame received on `bus` to the inverters; returns whether one accepted it.
+    /// Each inverter takes its request only on its message's bus, with a valid CRC, a counter
+    /// other than the last one it took, and a finite value.
+    pub fn on_frame(&mut self, now_s: f64, bus: Bus, frame: &CanFrame) -> bool {
         if frame.is_remote() || frame.is_error() {
             return false;
         }
-        let key = (frame.raw_id(), frame.is_extended());
+        let key = (bus, frame.raw_id(), frame.is_extended());
         let Some(k) = self.inverters.iter().position(|i| i.id == key) else {
             return false;
         };
-        let decoded = self.own.decode(frame);
+        let decoded = self.own.decode(bus, frame);
         let inv = &mut self.inverters[k];
         let Some(d) = decoded.filter(|d| d.e2e_ok) else {
             self.counters.rejected_crc += 1;
@@ -359,7 +363,8 @@ mod tests {
         for k in 0..1000 {
             out.clear();
             bus.poll(k as f64 * 0.001, &r, &mut out);
-            for f in &out {
+            for (bus, f) in &out {
+                assert_eq!(*bus, Bus::MAIN);
                 *per_id.entry(f.raw_id()).or_insert(0) += 1;
                 let mi = net.message_index(f.raw_id(), false).unwrap();
                 e2e::verify(&net.messages[mi], f.data()).unwrap();
@@ -380,7 +385,8 @@ mod tests {
         bus2.poll(0.002, &r, &mut out);
         let f = out
             .iter()
-            .find(|f| f.raw_id() == net.messages[b.message].id)
+            .find(|(_, f)| f.raw_id() == net.messages[b.message].id)
+            .map(|(_, f)| f)
             .unwrap();
         let mut vals = vec![0.0; net.messages[b.message].signals.len()];
         net.messages[b.message].decode(f.data(), &mut vals).unwrap();
@@ -391,16 +397,16 @@ mod tests {
     fn torque_requests_checked_and_timed_out() {
         let (net, map, mut bus) = bus();
         let f = torque_frame(&net, &map, Output::TorqueRequestFr, 123.4, 1);
-        assert!(bus.on_frame(0.100, &f));
+        assert!(bus.on_frame(0.100, Bus::MAIN, &f));
         assert_eq!(bus.torque_commands(0.101)[1], 123.4);
         assert_eq!(bus.torque_commands(0.101)[0], 0.0);
         // The same counter again is rejected; a corrupt frame too.
-        assert!(!bus.on_frame(0.105, &f));
+        assert!(!bus.on_frame(0.105, Bus::MAIN, &f));
         let mut data = [0u8; 8];
         data.copy_from_slice(f.data());
         data[0] ^= 1;
         let bad = CanFrame::new(f.raw_id(), false, &data).unwrap();
-        assert!(!bus.on_frame(0.105, &bad));
+        assert!(!bus.on_frame(0.105, Bus::MAIN, &bad));
         let c = bus.counters();
         assert_eq!((c.accepted, c.rejected_counter, c.rejected_crc), (1, 1, 1));
         // Held for 3 cycles (+ half), then zero.

@@ -8,7 +8,7 @@
 //! frames with their time and cycled every 5 ms. Offline there is no wall clock, so
 //! `CYCLE_TIME_US` is sent as 0 and the run stays deterministic.
 
-use super::bus::{BusCounters, BusError, SensorBus};
+use super::bus::{BusCounters, BusError, BusFrame, SensorBus};
 use super::faults::FaultInjector;
 use super::plant::{Plant, Truth};
 use super::scenario::{Course, LaneScore, Scenario};
@@ -75,7 +75,7 @@ pub struct SimVehicle {
     steps: u64,
     driver_every: u64,
     /// Faults between the vehicle and the bus, on scenario time, and their frames in flight.
-    faults: Option<(FaultInjector, Vec<CanFrame>)>,
+    faults: Option<(FaultInjector, Vec<BusFrame>)>,
 }
 
 impl SimVehicle {
@@ -163,9 +163,9 @@ impl SimVehicle {
         self.bus.torque_commands(self.time_s())
     }
 
-    /// The sensor frames due now, appended to `out`, after the faults (dropped, altered and
-    /// added frames).
-    pub fn emit(&mut self, out: &mut Vec<CanFrame>) {
+    /// The sensor frames due now, each with its bus, appended to `out`, after the faults
+    /// (dropped, altered and added frames).
+    pub fn emit(&mut self, out: &mut Vec<BusFrame>) {
         let t = self.time_s();
         match self.faults.take() {
             None => self.poll_sensors(t, out),
@@ -173,7 +173,10 @@ impl SimVehicle {
                 sent.clear();
                 self.poll_sensors(t, &mut sent);
                 let net = self.bus.network();
-                out.extend(sent.iter().filter_map(|f| injector.filter(t, f, net)));
+                out.extend(
+                    sent.iter()
+                        .filter_map(|&(b, f)| injector.filter(t, b, &f, net).map(|f| (b, f))),
+                );
                 injector.extra(t, net, out);
                 self.faults = Some((injector, sent));
             }
@@ -181,7 +184,7 @@ impl SimVehicle {
     }
 
     /// The sensor frames due at `t` [s], appended to `out`.
-    fn poll_sensors(&mut self, t: f64, out: &mut Vec<CanFrame>) {
+    fn poll_sensors(&mut self, t: f64, out: &mut Vec<BusFrame>) {
         let need = self.bus.due(t);
         if need != 0 {
             let r =
@@ -215,9 +218,9 @@ impl SimVehicle {
         }
     }
 
-    /// A frame for the motors, received now; returns whether an inverter accepted it.
-    pub fn on_frame(&mut self, frame: &CanFrame) -> bool {
-        self.bus.on_frame(self.time_s(), frame)
+    /// A frame for the motors, received now on `bus`; returns whether an inverter accepted it.
+    pub fn on_frame(&mut self, bus: Bus, frame: &CanFrame) -> bool {
+        self.bus.on_frame(self.time_s(), bus, frame)
     }
 
     fn update_driver(&mut self) {
@@ -410,20 +413,20 @@ pub fn run_with(
     let per_cycle = ((CYCLE_S / h).round() as u64).max(1);
     let steps = (vehicle.scenario.duration_s / h).round() as u64;
     let mut rows = Vec::with_capacity((steps / per_cycle + 2) as usize);
-    let mut rx: Vec<CanFrame> = Vec::with_capacity(32);
+    let mut rx: Vec<BusFrame> = Vec::with_capacity(32);
     let mut tx = TxFrames::default();
     for n in 0..=steps {
         let t_us = vehicle.time_us();
         rx.clear();
         vehicle.emit(&mut rx);
-        for f in &rx {
-            gw.on_frame(t_us, Bus::MAIN, f);
+        for (bus, f) in &rx {
+            gw.on_frame(t_us, *bus, f);
         }
         if n % per_cycle == 0 {
             let report = gw.cycle(t_us, 0, &mut tx);
             after_cycle(gw);
-            for f in tx.as_slice() {
-                vehicle.on_frame(f);
+            for (bus, f) in tx.iter() {
+                vehicle.on_frame(bus, f);
             }
             rows.push(vehicle.trace_row(&GatewayStatus::of(&report)));
         }

@@ -28,7 +28,8 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::can::{e2e, CanFrame, Message, Network};
+use super::bus::BusFrame;
+use crate::can::{e2e, Bus, CanFrame, Message, Network};
 
 /// What a fault does.
 #[derive(Clone, Debug, PartialEq)]
@@ -329,10 +330,16 @@ impl FaultInjector {
         })
     }
 
-    /// A frame the ECU sends at `now_s` [s]: the frame to put on the bus, or `None` when a
-    /// fault drops it.
-    pub fn filter(&mut self, now_s: f64, frame: &CanFrame, net: &Network) -> Option<CanFrame> {
-        let Some(m) = net.message_index(frame.raw_id(), frame.is_extended()) else {
+    /// A frame the ECU sends on `bus` at `now_s` [s]: the frame to put on the bus, or `None`
+    /// when a fault drops it.
+    pub fn filter(
+        &mut self,
+        now_s: f64,
+        bus: Bus,
+        frame: &CanFrame,
+        net: &Network,
+    ) -> Option<CanFrame> {
+        let Some(m) = net.message_on(bus, frame.raw_id(), frame.is_extended()) else {
             return Some(*frame);
         };
         let msg = &net.messages[m];
@@ -423,9 +430,9 @@ impl FaultInjector {
         protected
     }
 
-    /// Frames the faults add between their start and `now_s` [s] (flood, spoofed requests),
-    /// at most [`MAX_EXTRA_PER_CALL`] per call.
-    pub fn extra(&mut self, now_s: f64, net: &Network, out: &mut Vec<CanFrame>) {
+    /// Frames the faults add between their start and `now_s` [s] (flood on the first bus,
+    /// spoofed requests on their message's bus), at most [`MAX_EXTRA_PER_CALL`] per call.
+    pub fn extra(&mut self, now_s: f64, net: &Network, out: &mut Vec<BusFrame>) {
         let mut budget = MAX_EXTRA_PER_CALL;
         for f in self.faults.iter_mut() {
             if !f.on(now_s) || budget == 0 {
@@ -446,6 +453,7 @@ impl FaultInjector {
                         let id = self.flood_ids[(k as usize) % self.flood_ids.len().max(1)];
                         let b = (k as u32).to_le_bytes();
                         CanFrame::new(id, false, &[b[0], b[1], b[2], b[3], 0xA5, 0x5A, 0, 0xFF])
+                            .map(|f| (Bus::MAIN, f))
                     }
                     (FaultKind::Spoof(_), Some(m)) => {
                         let msg = &net.messages[m];
@@ -465,6 +473,7 @@ impl FaultInjector {
                         f.spoof_counter = e2e::counter_next(f.spoof_counter);
                         if ok {
                             CanFrame::new(msg.id, msg.extended, &data[..msg.len.min(8)])
+                                .map(|f| (msg.bus, f))
                         } else {
                             None
                         }
@@ -565,18 +574,26 @@ mod tests {
         let inj = |s: &str| FaultInjector::new(&[s.parse().unwrap()], &net).unwrap();
 
         // Before the start nothing changes.
-        assert_eq!(inj("stop:IMU@1").filter(0.5, &imu, &net), Some(imu));
-        assert_eq!(inj("stop:IMU@1").filter(1.5, &imu, &net), None);
-        assert_eq!(inj("stop:IMU@1+0.2").filter(1.3, &imu, &net), Some(imu));
+        assert_eq!(
+            inj("stop:IMU@1").filter(0.5, Bus::MAIN, &imu, &net),
+            Some(imu)
+        );
+        assert_eq!(inj("stop:IMU@1").filter(1.5, Bus::MAIN, &imu, &net), None);
+        assert_eq!(
+            inj("stop:IMU@1+0.2").filter(1.3, Bus::MAIN, &imu, &net),
+            Some(imu)
+        );
 
-        let f = inj("crc:IMU@0").filter(0.0, &imu, &net).unwrap();
+        let f = inj("crc:IMU@0").filter(0.0, Bus::MAIN, &imu, &net).unwrap();
         assert!(e2e::verify(imu_msg, f.data()).is_err());
 
-        let f = inj("wrong-length:IMU@0").filter(0.0, &imu, &net).unwrap();
+        let f = inj("wrong-length:IMU@0")
+            .filter(0.0, Bus::MAIN, &imu, &net)
+            .unwrap();
         assert_eq!(f.data().len(), imu_msg.len - 1);
 
         let f = inj("value:IMU.YAW_RATE=250@0")
-            .filter(0.0, &imu, &net)
+            .filter(0.0, Bus::MAIN, &imu, &net)
             .unwrap();
         assert_eq!(e2e::verify(imu_msg, f.data()), Ok(3));
         let mut v = vec![0.0; imu_msg.signals.len()];
@@ -586,14 +603,14 @@ mod tests {
         let mut fr = inj("counter-freeze:IMU@0");
         for c in 3..10u8 {
             let src = frame_of(&net, "IMU", c, &[]);
-            let f = fr.filter(0.0, &src, &net).unwrap();
+            let f = fr.filter(0.0, Bus::MAIN, &src, &net).unwrap();
             assert_eq!(e2e::verify(imu_msg, f.data()), Ok(3), "frozen at the first");
         }
 
         let mut ms = inj("motor-status-stop@0");
         let st = frame_of(&net, "MOTOR_STATUS_FR", 0, &[]);
-        assert_eq!(ms.filter(0.0, &st, &net), None);
-        assert_eq!(ms.filter(0.0, &imu, &net), Some(imu));
+        assert_eq!(ms.filter(0.0, Bus::MAIN, &st, &net), None);
+        assert_eq!(ms.filter(0.0, Bus::MAIN, &imu, &net), Some(imu));
     }
 
     #[test]
@@ -609,15 +626,15 @@ mod tests {
         assert!((990..=1002).contains(&out.len()), "{}", out.len());
         assert!(out
             .iter()
-            .all(|f| net.message_index(f.raw_id(), false).is_none()));
+            .all(|(b, f)| *b == Bus::MAIN && net.message_index(f.raw_id(), false).is_none()));
 
         let mut sp = FaultInjector::new(&["spoof@0".parse().unwrap()], &net).unwrap();
         let mut out = Vec::new();
         sp.extra(0.1, &net, &mut out);
         assert_eq!(out.len(), 21);
         let m = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
-        for (i, f) in out.iter().enumerate() {
-            assert_eq!(f.raw_id(), m.id);
+        for (i, (b, f)) in out.iter().enumerate() {
+            assert_eq!((*b, f.raw_id()), (m.bus, m.id));
             assert_eq!(e2e::verify(m, f.data()), Ok((i % 16) as u8));
         }
     }

@@ -18,11 +18,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::can::map::SignalMap;
-use crate::can::{CanFrame, Network};
+use crate::can::{Bus, Network};
 use crate::gateway::OwnFrames;
 use crate::rt::{DeadlineTimer, Histogram, Percentiles, RxLoop, Timebase, Transport, Wakeup};
 
-use super::bus::BusCounters;
+use super::bus::{BusCounters, BusFrame};
 use super::closed_loop::{SimVehicle, Summary, CYCLE_S};
 use super::faults::FaultInjector;
 use super::trace::{GatewayStatus, TraceRow};
@@ -84,7 +84,7 @@ struct Loop {
     total_steps: u64,
     n: u64,
     rows: Vec<TraceRow>,
-    out: Vec<CanFrame>,
+    out: Vec<BusFrame>,
     lateness: Histogram,
     caught_up: u64,
     slipped: u64,
@@ -172,12 +172,12 @@ impl Loop {
         while let Some(item) = rx.try_next() {
             let status = self
                 .own
-                .decode(&item.frame)
+                .decode(Bus::MAIN, &item.frame)
                 .and_then(|f| GatewayStatus::from_frame(&f));
             if let Some(s) = status {
                 self.status = Some(s);
             } else if running {
-                self.vehicle.on_frame(&item.frame);
+                self.vehicle.on_frame(Bus::MAIN, &item.frame);
             }
         }
     }
@@ -200,7 +200,7 @@ impl Loop {
     fn step(&mut self) {
         self.out.clear();
         self.vehicle.emit(&mut self.out);
-        for f in &self.out {
+        for (_, f) in &self.out {
             if let Err(e) = self.bus.send(f) {
                 self.send_errors += 1;
                 if self.send_errors <= 10 {

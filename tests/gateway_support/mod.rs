@@ -88,7 +88,7 @@ pub struct Rig {
     pub t_us: u64,
     pub cycles: Vec<Cycle>,
     tx_counters: Vec<Option<u8>>,
-    extra: Vec<CanFrame>,
+    extra: Vec<(Bus, CanFrame)>,
     pub tamper: Vec<Tamper>,
 }
 
@@ -253,15 +253,16 @@ impl Rig {
                 let period_us = u64::from(self.net.messages[m].cycle_time_ms.unwrap_or(10)) * 1000;
                 if self.t_us % period_us == 0 {
                     let f = self.frame(m);
-                    if let Some(f) = self.injector.filter(t, &f, &self.net) {
-                        self.gw.on_frame(self.t_us, Bus::MAIN, &f);
+                    let bus = self.net.messages[m].bus;
+                    if let Some(f) = self.injector.filter(t, bus, &f, &self.net) {
+                        self.gw.on_frame(self.t_us, bus, &f);
                     }
                 }
             }
             self.extra.clear();
             self.injector.extra(t, &self.net, &mut self.extra);
-            for f in std::mem::take(&mut self.extra) {
-                self.gw.on_frame(self.t_us, Bus::MAIN, &f);
+            for (bus, f) in std::mem::take(&mut self.extra) {
+                self.gw.on_frame(self.t_us, bus, &f);
             }
             if self.t_us % CYCLE_US == CYCLE_PHASE_US {
                 let mut out = TxFrames::default();
