@@ -19,7 +19,6 @@ use tvgw::can::Network;
 use tvgw::config::Config;
 use tvgw::control::Mode;
 use tvgw::daemon::stats::StatsSummary;
-use tvgw::daemon::systemd::Systemd;
 use tvgw::daemon::{self, DaemonOptions};
 use tvgw::gateway::Gateway;
 use tvgw::rt::{loopback, Transport};
@@ -62,20 +61,7 @@ fn round(cfg: &Config, net: &Network, map: &SignalMap, duration_s: f64) -> Stats
         Gateway::new(&cfg.core(), net.clone(), map.clone(), Mode::MpcCoupled).expect("gateway");
     let daemon = {
         let (stop, params) = (stop.clone(), cfg.gateway.clone());
-        std::thread::spawn(move || {
-            daemon::run(
-                gw,
-                ecu,
-                DaemonOptions {
-                    params,
-                    stats: false,
-                    recorder: None,
-                    stop,
-                    max_cycles: None,
-                    systemd: Systemd::from_env(),
-                },
-            )
-        })
+        std::thread::spawn(move || daemon::run(gw, ecu, DaemonOptions::new(params, stop)))
     };
     let run = realtime::run(
         vehicle,

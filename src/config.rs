@@ -242,6 +242,89 @@ fn load_buses(
     })
 }
 
+/// Why the buses' interfaces cannot be told.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum IfaceError {
+    /// A `--bus` argument not of the form `NAME=IFACE` with a bus of the network.
+    #[error("--bus {arg}: {detail}")]
+    BusArg { arg: String, detail: String },
+    /// `--iface` on a network of several buses.
+    #[error("--iface {iface}: the network has the buses {buses}; name each one's interface with --bus NAME=IFACE (or `iface` in the map's [buses])")]
+    SeveralBuses { iface: String, buses: String },
+    /// A bus without an interface.
+    #[error("bus {bus}: no CAN interface; give {hint}")]
+    Missing { bus: String, hint: &'static str },
+    /// Two buses on one interface: their frames could not be told apart.
+    #[error("buses {a} and {b} are both on interface {iface}")]
+    Shared { a: String, b: String, iface: String },
+}
+
+/// Each bus's CAN interface, by [`Bus`] index: `--bus NAME=IFACE` (`bus_args`) first, then the
+/// map's `iface`; a network of one bus takes `iface` (`--iface`) as well.
+pub fn bus_ifaces(
+    net: &Network,
+    iface: Option<&str>,
+    bus_args: &[String],
+) -> Result<Vec<String>, IfaceError> {
+    let names = || {
+        net.buses
+            .iter()
+            .map(|b| b.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut out: Vec<Option<String>> = net.buses.iter().map(|b| b.iface.clone()).collect();
+    match (iface, out.as_mut_slice()) {
+        (Some(i), [one]) => *one = Some(i.to_string()),
+        (Some(i), _) => {
+            return Err(IfaceError::SeveralBuses {
+                iface: i.to_string(),
+                buses: names(),
+            })
+        }
+        (None, _) => {}
+    }
+    for arg in bus_args {
+        let bad = |detail: String| IfaceError::BusArg {
+            arg: arg.clone(),
+            detail,
+        };
+        let (name, i) = arg
+            .split_once('=')
+            .ok_or_else(|| bad("expected NAME=IFACE".into()))?;
+        let bus = net
+            .bus_by_name(name)
+            .ok_or_else(|| bad(format!("no bus {name}; the network has {}", names())))?;
+        map_buses::valid_iface(i).map_err(bad)?;
+        out[bus.index()] = Some(i.to_string());
+    }
+    let hint = if net.buses.len() == 1 {
+        "--iface IFACE"
+    } else {
+        "--bus NAME=IFACE or `iface` in the map's [buses]"
+    };
+    let ifaces = out
+        .into_iter()
+        .zip(&net.buses)
+        .map(|(i, b)| {
+            i.ok_or_else(|| IfaceError::Missing {
+                bus: b.name.clone(),
+                hint,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    for (k, a) in ifaces.iter().enumerate() {
+        if let Some(j) = ifaces[..k].iter().position(|b| b == a) {
+            return Err(IfaceError::Shared {
+                a: net.buses[j].name.clone(),
+                b: net.buses[k].name.clone(),
+                iface: a.clone(),
+            });
+        }
+    }
+    Ok(ifaces)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,5 +368,49 @@ mod tests {
     fn invalid_value_is_named() {
         let e = Config::from_toml_str("[vehicle]\nmass_kg = 0.0\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("vehicle.mass_kg"), "{e}");
+    }
+
+    #[test]
+    fn each_bus_gets_its_interface_and_every_mistake_is_named() {
+        let one = Network::embedded();
+        assert_eq!(bus_ifaces(&one, Some("vcan0"), &[]).unwrap(), ["vcan0"]);
+        assert_eq!(
+            bus_ifaces(&one, Some("vcan0"), &["main=vcan3".into()]).unwrap(),
+            ["vcan3"]
+        );
+        let e = bus_ifaces(&one, None, &[]).unwrap_err().to_string();
+        assert!(e.contains("bus main") && e.contains("--iface"), "{e}");
+        let part = |name: &str, iface: &str| {
+            let mut info = BusInfo::new(name, "x.dbc", Access::ReadWrite);
+            info.iface = Some(iface.to_string());
+            (info, Network::embedded())
+        };
+        let two = Network::join(vec![part("chassis", "can0"), part("powertrain", "can1")]).unwrap();
+        assert_eq!(bus_ifaces(&two, None, &[]).unwrap(), ["can0", "can1"]);
+        let args = ["powertrain=vcan1".to_string(), "chassis=vcan0".to_string()];
+        assert_eq!(bus_ifaces(&two, None, &args).unwrap(), ["vcan0", "vcan1"]);
+        let e = bus_ifaces(&two, Some("can0"), &[]).unwrap_err().to_string();
+        assert!(
+            e.contains("chassis, powertrain") && e.contains("--bus"),
+            "{e}"
+        );
+        let e = bus_ifaces(&two, None, &["body=can2".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--bus body=can2") && e.contains("no bus body"),
+            "{e}"
+        );
+        let e = bus_ifaces(&two, None, &["chassis".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("NAME=IFACE"), "{e}");
+        let e = bus_ifaces(&two, None, &["chassis=can1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("chassis and powertrain are both on interface can1"),
+            "{e}"
+        );
     }
 }

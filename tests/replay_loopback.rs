@@ -15,7 +15,6 @@ use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
 use tvgw::control::Mode;
-use tvgw::daemon::systemd::Systemd;
 use tvgw::daemon::{self, record, DaemonOptions};
 use tvgw::gateway::Gateway;
 use tvgw::rt::{loopback, Transport};
@@ -67,12 +66,8 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
                 gw,
                 ecu,
                 DaemonOptions {
-                    params,
-                    stats: false,
                     recorder: Some(recorder),
-                    stop,
-                    max_cycles: None,
-                    systemd: Systemd::from_env(),
+                    ..DaemonOptions::new(params, stop)
                 },
             )
         })

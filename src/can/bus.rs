@@ -95,6 +95,18 @@ impl BusInfo {
     }
 }
 
+/// Where a network of `buses` came from, for messages: the one DBC, or each bus's.
+pub(crate) fn joined_source(buses: &[BusInfo]) -> String {
+    match buses {
+        [one] => one.source.clone(),
+        several => several
+            .iter()
+            .map(|b| format!("{} (bus {})", b.source, b.name))
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
 /// Why several networks cannot be joined.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum JoinError {

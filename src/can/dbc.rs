@@ -470,18 +470,10 @@ impl Network {
             by_name.entry(m.name.clone()).or_default().push(i);
         }
         by_ext_id.sort_unstable();
-        let source = match buses.as_slice() {
-            [one] => one.source.clone(),
-            several => several
-                .iter()
-                .map(|b| format!("{} (bus {})", b.source, b.name))
-                .collect::<Vec<_>>()
-                .join(", "),
-        };
         Network {
             messages,
             nodes,
-            source,
+            source: super::bus::joined_source(&buses),
             buses,
             by_std_id,
             by_ext_id,

@@ -19,6 +19,10 @@ pub struct NetworkArgs {
     /// Signal map TOML (default: the embedded map).
     #[arg(long)]
     pub map: Option<PathBuf>,
+    /// The CAN interface of a bus the map's `[buses]` names (repeatable), over the map's
+    /// `iface`.
+    #[arg(long = "bus", value_name = "NAME=IFACE")]
+    pub buses: Vec<String>,
 }
 
 impl NetworkArgs {
@@ -30,6 +34,11 @@ impl NetworkArgs {
             self.map.as_deref(),
             wheel_radius_m,
         )?)
+    }
+
+    /// Each bus's interface ([`tvgw::config::bus_ifaces`]), `iface` being `--iface`.
+    pub fn ifaces(&self, net: &Network, iface: Option<&str>) -> anyhow::Result<Vec<String>> {
+        Ok(tvgw::config::bus_ifaces(net, iface, &self.buses)?)
     }
 }
 

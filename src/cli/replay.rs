@@ -14,6 +14,11 @@
 //!   timestamp order, a cycle every period (the DBC cycle time of the torque messages) from
 //!   the first input frame on.
 //!
+//! Each line's interface says its bus: on a network of several buses (the map's `[buses]`),
+//! the interface each bus has there or by `--bus NAME=IFACE`; a line of another interface is
+//! skipped and counted as bad. A network of one bus takes every interface as its bus. The
+//! replayed frames are written under their bus's interface.
+//!
 //! A stop marker (the pseudo-interface `tvgw-stop`, written by `--record` when the daemon
 //! began its controlled stop) requests the same stop of the replayed gateway.
 //!
@@ -81,19 +86,44 @@ pub struct Args {
 
 /// What the log holds, in order.
 enum Item {
-    /// An input frame and its time [us].
-    Input(u64, CanFrame),
-    /// One cycle: its time [us] and the frames tvgw sent in it.
-    Cycle(u64, Vec<CanFrame>),
+    /// An input frame, its time [us] and its bus.
+    Input(u64, Bus, CanFrame),
+    /// One cycle: its time [us] and the frames tvgw sent in it, with their buses.
+    Cycle(u64, Vec<(Bus, CanFrame)>),
     /// The daemon began its controlled stop here (`tvgw run --record` marks it).
     Stop,
 }
 
-/// Reads the log; malformed lines are reported with their number and skipped.
-fn read_log(input: impl BufRead, own: &OwnFrames) -> (Vec<Item>, usize, String) {
+/// Where a log line's interface is: every interface is the one bus of a one-bus network;
+/// on several buses, each bus's interface names it.
+struct Ifaces {
+    /// Each bus's interface; empty for a one-bus network until the log names one.
+    names: Vec<String>,
+    several: bool,
+}
+
+impl Ifaces {
+    fn bus_of(&self, iface: &str) -> Option<Bus> {
+        if !self.several {
+            return Some(Bus::MAIN);
+        }
+        self.names
+            .iter()
+            .position(|n| n == iface)
+            .map(|k| Bus(k as u8))
+    }
+
+    /// The interface frames of `bus` are written under.
+    fn name(&self, bus: Bus) -> &str {
+        self.names.get(bus.index()).map_or("can0", String::as_str)
+    }
+}
+
+/// Reads the log; malformed lines, and lines of an interface that is none of the network's
+/// buses, are reported with their number and skipped.
+fn read_log(input: impl BufRead, own: &OwnFrames, ifaces: &mut Ifaces) -> (Vec<Item>, usize) {
     let mut items: Vec<Item> = Vec::new();
     let mut bad = 0;
-    let mut iface = String::new();
     let mut in_cycle = false;
     for r in Reader::new(input) {
         let rec: Record = match r {
@@ -112,35 +142,48 @@ fn read_log(input: impl BufRead, own: &OwnFrames) -> (Vec<Item>, usize, String) 
             in_cycle = false;
             continue;
         }
-        if iface.is_empty() {
-            iface = rec.iface.clone();
+        if ifaces.names.is_empty() {
+            ifaces.names.push(rec.iface.clone());
         }
+        let Some(bus) = ifaces.bus_of(&rec.iface) else {
+            bad += 1;
+            if bad <= 10 {
+                eprintln!(
+                    "tvgw replay: skipped the frame at {:.6} s: interface {} is none of the buses' ({})",
+                    rec.t_s(),
+                    rec.iface,
+                    ifaces.names.join(", ")
+                );
+            }
+            in_cycle = false;
+            continue;
+        };
         let f = rec.frame;
         if f.is_error() || f.is_remote() {
             in_cycle = false;
             continue;
         }
-        if own.is_ours(Bus::MAIN, f.raw_id(), f.is_extended()) {
+        if own.is_ours(bus, f.raw_id(), f.is_extended()) {
             // A cycle's frames are consecutive and each identifier appears once in it; a
             // repeated identifier begins the next cycle (back-to-back cycles of a late
             // gateway have no input frames between them).
             match (in_cycle, items.last_mut()) {
                 (true, Some(Item::Cycle(_, frames)))
-                    if !frames.iter().any(|g| {
-                        g.raw_id() == f.raw_id() && g.is_extended() == f.is_extended()
+                    if !frames.iter().any(|(b, g)| {
+                        *b == bus && g.raw_id() == f.raw_id() && g.is_extended() == f.is_extended()
                     }) =>
                 {
-                    frames.push(f)
+                    frames.push((bus, f))
                 }
-                _ => items.push(Item::Cycle(rec.t_us, vec![f])),
+                _ => items.push(Item::Cycle(rec.t_us, vec![(bus, f)])),
             }
             in_cycle = true;
         } else {
-            items.push(Item::Input(rec.t_us, f));
+            items.push(Item::Input(rec.t_us, bus, f));
             in_cycle = false;
         }
     }
-    (items, bad, iface)
+    (items, bad)
 }
 
 /// The torque requests [Nm] of the wheels, FL, FR, RL, RR.
@@ -155,8 +198,8 @@ const TORQUE: [Output; 4] = [
 /// frame carries it as CYCLE_TIME_US, saturated at the signal's maximum (4094 us); the
 /// gateway uses it for that field and for FAULT_DEADLINE (over one period), so a saturated
 /// value with FAULT_DEADLINE set stands for "more than a period".
-fn cycle_time_us(own: &mut OwnFrames, f: &CanFrame, period_us: u64) -> Option<u32> {
-    let d = own.decode(Bus::MAIN, f)?;
+fn cycle_time_us(own: &mut OwnFrames, bus: Bus, f: &CanFrame, period_us: u64) -> Option<u32> {
+    let d = own.decode(bus, f)?;
     let v = d.get(Output::StatusCycleTimeUs)?;
     let us = (v.is_finite() && v >= 0.0).then(|| v.round().min(f64::from(u32::MAX)) as u32)?;
     let faults = d.get(Output::StatusFaults).unwrap_or(f64::NAN);
@@ -180,7 +223,7 @@ struct Replay<'a> {
     gw: Gateway,
     own: OwnFrames,
     out: &'a mut dyn Write,
-    iface: &'a str,
+    ifaces: &'a Ifaces,
     tx: TxFrames,
     timing: Histogram,
     cmp: Comparison,
@@ -194,10 +237,10 @@ impl Replay<'_> {
         self.gw.cycle(t_us, last_cycle_us, &mut self.tx);
         self.timing.record(start.elapsed().as_micros() as u64);
         self.cycles += 1;
-        for f in self.tx.as_slice() {
+        for (bus, f) in self.tx.iter() {
             let line = Line {
                 t_us,
-                iface: self.iface,
+                iface: self.ifaces.name(bus),
                 frame: f,
             };
             writeln!(self.out, "{line}")?;
@@ -211,16 +254,16 @@ impl Replay<'_> {
         let mut pending_inputs_since: Option<Instant> = None;
         for item in items {
             match item {
-                Item::Input(t, f) => {
+                Item::Input(t, bus, f) => {
                     pending_inputs_since.get_or_insert_with(Instant::now);
-                    self.gw.on_frame(*t, Bus::MAIN, f);
+                    self.gw.on_frame(*t, *bus, f);
                     self.inputs += 1;
                 }
                 Item::Stop => self.gw.request_shutdown(),
                 Item::Cycle(t, recorded) => {
                     let last_cycle_us = recorded
                         .iter()
-                        .find_map(|f| cycle_time_us(&mut self.own, f, period_us))
+                        .find_map(|(b, f)| cycle_time_us(&mut self.own, *b, f, period_us))
                         .unwrap_or(0);
                     let start = pending_inputs_since.take().unwrap_or_else(Instant::now);
                     self.cycle(*t, last_cycle_us, start)?;
@@ -234,16 +277,16 @@ impl Replay<'_> {
     /// The inputs in timestamp order, a cycle every period from the first one.
     fn periodic(&mut self, items: &[Item]) -> io::Result<()> {
         let period_us = self.gw.period_us();
-        let mut inputs: Vec<(u64, CanFrame)> = items
+        let mut inputs: Vec<(u64, Bus, CanFrame)> = items
             .iter()
             .filter_map(|i| match i {
-                Item::Input(t, f) => Some((*t, *f)),
+                Item::Input(t, b, f) => Some((*t, *b, *f)),
                 Item::Cycle(..) | Item::Stop => None,
             })
             .collect();
         // Stable: frames with equal timestamps keep their file order.
-        inputs.sort_by_key(|(t, _)| *t);
-        let (Some(&(first, _)), Some(&(last, _))) = (inputs.first(), inputs.last()) else {
+        inputs.sort_by_key(|(t, ..)| *t);
+        let (Some(&(first, ..)), Some(&(last, ..))) = (inputs.first(), inputs.last()) else {
             return Ok(());
         };
         let mut next = first + period_us;
@@ -251,7 +294,8 @@ impl Replay<'_> {
         while next <= last + period_us {
             let start = Instant::now();
             while k < inputs.len() && inputs[k].0 <= next {
-                self.gw.on_frame(inputs[k].0, Bus::MAIN, &inputs[k].1);
+                let (t, bus, f) = &inputs[k];
+                self.gw.on_frame(*t, *bus, f);
                 k += 1;
                 self.inputs += 1;
             }
@@ -263,18 +307,18 @@ impl Replay<'_> {
 
     /// Compare the torque requests just replayed with the `recorded` ones (decoded, i.e.
     /// after quantisation).
-    fn compare(&mut self, recorded: &[CanFrame]) {
+    fn compare(&mut self, recorded: &[(Bus, CanFrame)]) {
         let cmp = &mut self.cmp;
         let mut replayed = [None; 4];
-        for f in self.tx.as_slice() {
-            if let Some(d) = self.own.decode(Bus::MAIN, f) {
+        for (bus, f) in self.tx.iter() {
+            if let Some(d) = self.own.decode(bus, f) {
                 for (w, &o) in TORQUE.iter().enumerate() {
                     replayed[w] = d.get(o).or(replayed[w]);
                 }
             }
         }
-        for f in recorded {
-            let Some(d) = self.own.decode(Bus::MAIN, f) else {
+        for (bus, f) in recorded {
+            let Some(d) = self.own.decode(*bus, f) else {
                 continue;
             };
             for (w, &o) in TORQUE.iter().enumerate() {
@@ -302,12 +346,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let file =
         File::open(&args.log).with_context(|| format!("cannot open {}", args.log.display()))?;
-    let (items, bad, iface) = read_log(BufReader::new(file), &own);
-    let iface = if iface.is_empty() {
-        "can0".to_string()
-    } else {
-        iface
+    let several = gw.network().buses.len() > 1;
+    let mut ifaces = Ifaces {
+        names: if several || !args.network.buses.is_empty() {
+            args.network.ifaces(gw.network(), None)?
+        } else {
+            Vec::new()
+        },
+        several,
     };
+    let (items, bad) = read_log(BufReader::new(file), &own, &mut ifaces);
     let has_cycles = items.iter().any(|i| matches!(i, Item::Cycle(..)));
     let schedule = match args.schedule {
         Schedule::Auto if has_cycles => Schedule::Recorded,
@@ -330,7 +378,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         gw,
         own,
         out: &mut *out,
-        iface: &iface,
+        ifaces: &ifaces,
         tx: TxFrames::default(),
         timing: Histogram::new(),
         cmp: Comparison::default(),

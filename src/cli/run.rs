@@ -15,6 +15,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 
+use tvgw::can::{Access, Network};
 use tvgw::config::Config;
 use tvgw::control::Preset;
 use tvgw::daemon::systemd::Systemd;
@@ -28,9 +29,10 @@ use super::args::{init_tracing, mode_of, ModeArg, NetworkArgs, PresetArg};
 /// Arguments of `tvgw run`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// CAN interface (e.g. can0, vcan0).
+    /// CAN interface (e.g. can0, vcan0) of a network of one bus; a network of several buses
+    /// takes each one's from `--bus NAME=IFACE` or the map's `[buses]`.
     #[arg(long)]
-    pub iface: String,
+    pub iface: Option<String>,
     /// The DBC and the signal map.
     #[command(flatten)]
     pub network: NetworkArgs,
@@ -82,11 +84,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
     report_unprotected(&gateway);
     let params = config.gateway.clone();
-    let bus = open_bus(&args.iface, &gateway, params.rx_poll_us)?;
+    let ifaces = args
+        .network
+        .ifaces(gateway.network(), args.iface.as_deref())?;
+    let buses = ifaces
+        .iter()
+        .enumerate()
+        .map(|(k, iface)| open_bus(iface, &gateway, Bus(k as u8), params.rx_poll_us))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let stop = stop_on_signals()?;
     let (recorder, writer) = match &args.record {
         Some(p) => {
-            let (r, w) = record::start(p, &args.iface, params.record_queue_frames)
+            let (r, w) = record::start_buses(p, ifaces.clone(), params.record_queue_frames)
                 .with_context(|| format!("cannot create the record file {}", p.display()))?;
             (Some(r), Some(w))
         }
@@ -101,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     tracing::info!(
         "tvgw run on {}: controller {:?}, period {} us{}",
-        args.iface,
+        bus_list(gateway.network(), &ifaces),
         mode,
         gateway.period_us(),
         args.record
@@ -117,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         max_cycles,
         systemd: Systemd::from_env(),
     };
-    let report = daemon::run(gateway, bus, opts)?;
+    let report = daemon::run_buses(gateway, buses, opts)?;
     let record_note = match writer {
         Some(w) => {
             let (written, dropped) = w.finish().context("writing the record file")?;
@@ -129,11 +138,38 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// One raw socket on `iface`: kernel filters for exactly what `gateway` subscribes to, error
-/// frames on, own frames not looped back; `recv` returns after `poll_us` [us] at most.
-fn open_bus(iface: &str, gateway: &Gateway, poll_us: u32) -> anyhow::Result<Arc<dyn Transport>> {
+/// `iface` for one bus, `NAME on IFACE (read only), ...` for several.
+fn bus_list(net: &Network, ifaces: &[String]) -> String {
+    match ifaces {
+        [one] if net.buses.len() == 1 => one.clone(),
+        _ => net
+            .buses
+            .iter()
+            .zip(ifaces)
+            .map(|(b, i)| {
+                let ro = if b.access == Access::Read {
+                    " (read only)"
+                } else {
+                    ""
+                };
+                format!("bus {} on {i}{ro}", b.name)
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+/// One raw socket on `iface` for `bus`: kernel filters for exactly what `gateway` subscribes
+/// to there, error frames on, own frames not looped back; `recv` returns after `poll_us` [us]
+/// at most.
+fn open_bus(
+    iface: &str,
+    gateway: &Gateway,
+    bus: Bus,
+    poll_us: u32,
+) -> anyhow::Result<Arc<dyn Transport>> {
     let filters: Vec<IdFilter> = gateway
-        .subscriptions(Bus::MAIN)
+        .subscriptions(bus)
         .into_iter()
         .map(|(id, extended)| IdFilter { id, extended })
         .collect();

@@ -25,9 +25,11 @@ use super::args::{init_tracing, NetworkArgs, ScenarioArg};
 /// Arguments of `tvgw sim-ecu`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// CAN interface to send the vehicle's frames on (e.g. vcan0).
+    /// CAN interface to send the vehicle's frames on (e.g. vcan0), for a network of one bus;
+    /// a network of several buses takes each one's from `--bus NAME=IFACE` or the map's
+    /// `[buses]`.
     #[arg(long)]
-    pub iface: String,
+    pub iface: Option<String>,
     /// The maneuver.
     #[arg(long, value_enum)]
     pub scenario: ScenarioArg,
@@ -82,22 +84,33 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     let name = scenario.name;
     let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?
-        .with_faults(FaultInjector::new(&args.faults, &net)?);
+        .with_faults(FaultInjector::new(&args.faults, &net)?.with_map(&map));
 
-    // One socket: the gateway's frames (torque requests, status) in; the input frames out.
-    let filters: Vec<IdFilter> = OwnFrames::new(&net, &map)
-        .ids_on(Bus::MAIN)
-        .map(|(id, extended)| IdFilter { id, extended })
-        .collect();
-    let bus: Arc<dyn Transport> = Arc::new(CanBus::open(
-        &args.iface,
-        &BusOptions {
-            filters: Some(filters),
-            error_frames: true,
-            recv_own: false,
-            recv_timeout: Some(Duration::from_millis(50)),
-        },
-    )?);
+    // One socket per bus: the gateway's frames there (torque requests, status) in; the input
+    // frames of that bus out.
+    let own = OwnFrames::new(&net, &map);
+    let buses = args
+        .network
+        .ifaces(&net, args.iface.as_deref())?
+        .iter()
+        .enumerate()
+        .map(|(k, iface)| {
+            let filters: Vec<IdFilter> = own
+                .ids_on(Bus(k as u8))
+                .map(|(id, extended)| IdFilter { id, extended })
+                .collect();
+            let bus: Arc<dyn Transport> = Arc::new(CanBus::open(
+                iface,
+                &BusOptions {
+                    filters: Some(filters),
+                    error_frames: true,
+                    recv_own: false,
+                    recv_timeout: Some(Duration::from_millis(50)),
+                },
+            )?);
+            Ok(bus)
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
 
     let stop = Arc::new(AtomicBool::new(false));
     signal_hook::flag::register(signal_hook::consts::SIGINT, stop.clone())?;
@@ -107,7 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         no_wait: args.no_wait,
         stop,
     };
-    let res = realtime::run(vehicle, &net, &map, bus, opts)?;
+    let res = realtime::run_buses(vehicle, &net, &map, buses, opts)?;
 
     if let Some(p) = &args.trace {
         let f =

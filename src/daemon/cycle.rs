@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::can::status;
-use crate::gateway::{Bus, CycleReport, Gateway, TxFrames};
+use crate::gateway::{CycleReport, Gateway, TxFrames};
 use crate::rt::clock::monotonic_ns;
 use crate::rt::{sched, DeadlineTimer, RateLimit, RxLoop, Timebase, Transport, Wakeup};
 
@@ -18,7 +18,8 @@ use super::GatewayParams;
 /// What the cycle thread works with.
 pub(super) struct CycleCtx {
     pub gateway: Gateway,
-    pub bus: Arc<dyn Transport>,
+    /// One transport per bus of the gateway's network, by [`Bus`] index.
+    pub buses: Vec<Arc<dyn Transport>>,
     pub rx: RxLoop,
     pub tb: Timebase,
     /// Cycles completed (the watchdog's sign of life).
@@ -127,9 +128,9 @@ fn wake_and_feed(cx: &mut CycleCtx, lp: &mut Loop) -> (Wakeup, u64, Option<u64>)
     let mut newest_input_us: Option<u64> = None;
     while let Some(item) = cx.rx.try_next() {
         newest_input_us = Some(item.t_us);
-        cx.gateway.on_frame(item.t_us, Bus::MAIN, &item.frame);
+        cx.gateway.on_frame(item.t_us, item.bus, &item.frame);
         if let Some(r) = &cx.recorder {
-            r.push(item.t_us, &item.frame);
+            r.push(item.t_us, item.bus, &item.frame);
         }
     }
     // A frame can arrive between the wake-up and the end of the drain: the cycle's time is
@@ -153,17 +154,32 @@ fn begin_stop_if_asked(cx: &mut CycleCtx, lp: &mut Loop, now_us: u64) {
     }
 }
 
-/// The cycle's frames to the transport (which counts them) and the record. The daemon
-/// runs one bus: everything the gateway sends goes to it.
+/// The cycle's frames to their buses' transports (which count them) and the record. A frame
+/// for a bus the network does not let tvgw write is never sent (the gateway puts none there;
+/// this holds whatever it does).
 fn send(cx: &CycleCtx, lp: &mut Loop, now_us: u64) {
-    for (_, f) in lp.out.iter() {
-        if let Err(e) = cx.bus.send(f) {
+    for (bus, f) in lp.out.iter() {
+        let transport = cx
+            .buses
+            .get(bus.index())
+            .filter(|_| cx.gateway.network().writable(bus));
+        let Some(transport) = transport else {
+            if let Some(held) = lp.tx_log.allow(now_us) {
+                tracing::error!(
+                    "frame {:#x} for bus {} not sent: not a bus tvgw may write ({held} more since the last report)",
+                    f.raw_id(),
+                    bus.0
+                );
+            }
+            continue;
+        };
+        if let Err(e) = transport.send(f) {
             if let Some(held) = lp.tx_log.allow(now_us) {
                 tracing::warn!("{e} ({held} more since the last report)");
             }
         }
         if let Some(r) = &cx.recorder {
-            r.push(now_us, f);
+            r.push(now_us, bus, f);
         }
     }
 }

@@ -17,7 +17,7 @@ mod run;
 pub mod stats;
 pub mod systemd;
 
-pub use run::{run, DaemonCounters, DaemonOptions, DaemonReport};
+pub use run::{run, run_buses, DaemonCounters, DaemonOptions, DaemonReport};
 
 use serde::{Deserialize, Serialize};
 

@@ -3,8 +3,8 @@
 //! Lines are written in the order the cycle thread processed them: the frames fed to the
 //! gateway before a cycle (stamped with their receive time), then the frames that cycle sent
 //! (stamped with the cycle time passed to the gateway, which is what `tvgw replay` needs to
-//! reproduce the cycle). Received frames are written under the interface name, sent ones
-//! too (candump -L does not mark direction; the sender is the DBC's). The file is written
+//! reproduce the cycle). Each frame is written under the interface name of its bus, received
+//! and sent ones alike (candump -L does not mark direction; the sender is the DBC's). The file is written
 //! by a thread of its own: a full queue drops lines (counted), never delays a cycle.
 //!
 //! The one event that changes the gateway's behaviour without a frame, the start of the
@@ -22,13 +22,14 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use crate::can::candump::{Line, STOP_MARKER_IFACE};
-use crate::can::CanFrame;
+use crate::can::{Bus, CanFrame};
 
 /// One log line, formatted on the writer thread.
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     /// [us] since the Unix epoch, in the daemon's timebase.
     t_us: u64,
+    bus: Bus,
     frame: CanFrame,
     /// The controlled stop begins here (the frame is ignored).
     stop: bool,
@@ -42,10 +43,11 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Queue one line; a full queue drops it.
-    pub fn push(&self, t_us: u64, frame: &CanFrame) {
+    /// Queue one line, a frame of `bus`; a full queue drops it.
+    pub fn push(&self, t_us: u64, bus: Bus, frame: &CanFrame) {
         self.send(Entry {
             t_us,
+            bus,
             frame: *frame,
             stop: false,
         });
@@ -55,6 +57,7 @@ impl Recorder {
     pub fn push_stop(&self, t_us: u64) {
         self.send(Entry {
             t_us,
+            bus: Bus::MAIN,
             frame: CanFrame::default(),
             stop: true,
         });
@@ -77,15 +80,23 @@ pub struct RecordWriter {
     dropped: Arc<AtomicU64>,
 }
 
-/// Open `path` and start the writer.
+/// Open `path` and start the writer, for a network of one bus on `iface`.
 pub fn start(path: &Path, iface: &str, queue: usize) -> io::Result<(Recorder, RecordWriter)> {
+    start_buses(path, vec![iface.to_string()], queue)
+}
+
+/// Open `path` and start the writer; bus `k`'s frames are written under `ifaces[k]`.
+pub fn start_buses(
+    path: &Path,
+    ifaces: Vec<String>,
+    queue: usize,
+) -> io::Result<(Recorder, RecordWriter)> {
     let file = File::create(path)?;
     let (tx, rx) = sync_channel(queue.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
-    let iface = iface.to_string();
     let handle = std::thread::Builder::new()
         .name("tvgw-record".into())
-        .spawn(move || writer(rx, BufWriter::new(file), &iface))?;
+        .spawn(move || writer(rx, BufWriter::new(file), &ifaces))?;
     Ok((
         Recorder {
             tx,
@@ -95,11 +106,16 @@ pub fn start(path: &Path, iface: &str, queue: usize) -> io::Result<(Recorder, Re
     ))
 }
 
-fn writer(rx: Receiver<Entry>, mut w: BufWriter<File>, iface: &str) -> io::Result<u64> {
+fn writer(rx: Receiver<Entry>, mut w: BufWriter<File>, ifaces: &[String]) -> io::Result<u64> {
     let mut n = 0;
     // Ends when the cycle thread drops its Recorder.
     for e in rx {
-        let iface = if e.stop { STOP_MARKER_IFACE } else { iface };
+        let iface = match ifaces.get(e.bus.index()) {
+            _ if e.stop => STOP_MARKER_IFACE,
+            Some(i) => i.as_str(),
+            // Not a bus of the network: the gateway counts such frames; keep them visible.
+            None => "unknown-bus",
+        };
         writeln!(
             w,
             "{}",
@@ -139,6 +155,7 @@ mod tests {
         for i in 0..10u8 {
             rec.push(
                 u64::from(i) * 5000,
+                Bus::MAIN,
                 &CanFrame::new(0x100, false, &[i]).unwrap(),
             );
         }
@@ -150,5 +167,28 @@ mod tests {
         assert_eq!(lines.len(), 11);
         assert_eq!(lines[3], "(0.015000) can0 100#03");
         assert_eq!(lines[10], "(0.050000) tvgw-stop 000#");
+    }
+
+    #[test]
+    fn each_frame_is_written_under_its_bus_interface() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rec.log");
+        let (rec, w) = start_buses(&path, vec!["vcan0".into(), "vcan1".into()], 16).unwrap();
+        let f = CanFrame::new(0x100, false, &[1]).unwrap();
+        rec.push(0, Bus(1), &f);
+        rec.push(5000, Bus(0), &f);
+        rec.push(10_000, Bus(2), &f);
+        drop(rec);
+        assert_eq!(w.finish().unwrap(), (3, 0));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "(0.000000) vcan1 100#01",
+                "(0.005000) vcan0 100#01",
+                "(0.010000) unknown-bus 100#01"
+            ]
+        );
     }
 }

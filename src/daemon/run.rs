@@ -42,12 +42,28 @@ pub struct DaemonOptions {
     pub systemd: Systemd,
 }
 
+impl DaemonOptions {
+    /// `params`, stopped by `stop`: no statistics lines, no record, no cycle limit, systemd as
+    /// the environment says.
+    pub fn new(params: GatewayParams, stop: Arc<AtomicBool>) -> DaemonOptions {
+        DaemonOptions {
+            params,
+            stats: false,
+            recorder: None,
+            stop,
+            max_cycles: None,
+            systemd: Systemd::from_env(),
+        }
+    }
+}
+
 /// What the transport counted, and the daemon's own receive queue.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DaemonCounters {
     /// Frames dropped because the receive queue was full.
     pub rx_queue_dropped: u64,
-    /// The transport's own counters (frames, errors, error frames, bus-off, full queue).
+    /// The transports' own counters (frames, errors, error frames, bus-off, full queue),
+    /// summed over the buses.
     #[serde(flatten)]
     pub bus: BusCountersSnapshot,
 }
@@ -68,13 +84,30 @@ pub struct DaemonReport {
     pub rt_warnings: Vec<String>,
 }
 
-/// Run `gateway` on `bus` until a stop request has led through the controlled stop. Blocks
-/// the calling thread, which pings the systemd watchdog.
+/// Run `gateway` on `bus` (a network of one bus) until a stop request has led through the
+/// controlled stop. Blocks the calling thread, which pings the systemd watchdog.
 pub fn run(
     gateway: Gateway,
     bus: Arc<dyn Transport>,
     opts: DaemonOptions,
 ) -> std::io::Result<DaemonReport> {
+    run_buses(gateway, vec![bus], opts)
+}
+
+/// [`run`] on one transport per bus of the gateway's network (`buses[k]` is bus `k`): one
+/// receive thread per bus into one queue, each frame sent on its bus's transport.
+pub fn run_buses(
+    gateway: Gateway,
+    buses: Vec<Arc<dyn Transport>>,
+    opts: DaemonOptions,
+) -> std::io::Result<DaemonReport> {
+    if buses.len() != gateway.network().buses.len() {
+        return Err(std::io::Error::other(format!(
+            "{} transports for a network of {} buses",
+            buses.len(),
+            gateway.network().buses.len()
+        )));
+    }
     let tb = Timebase::start();
     let mut params = opts.params.clone();
     // The torque messages' DBC cycle time is the period; the receivers' timeouts are set
@@ -88,11 +121,11 @@ pub fn run(
         );
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
-    let rx = RxLoop::spawn("tvgw-rx", bus.clone(), tb, params.rx_queue_frames)?;
+    let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let cx = CycleCtx {
         gateway,
-        bus: bus.clone(),
+        buses: buses.clone(),
         rx,
         tb,
         heartbeat: heartbeat.clone(),
@@ -114,7 +147,10 @@ pub fn run(
         stats: result.stats,
         counters: DaemonCounters {
             rx_queue_dropped,
-            bus: bus.counters(),
+            bus: buses
+                .iter()
+                .map(|b| b.counters())
+                .fold(BusCountersSnapshot::default(), |a, b| a.plus(&b)),
         },
         gateway: result.gateway.counters().clone(),
         last: result.last,
@@ -176,12 +212,8 @@ mod tests {
         let path = dir.path().join("run.log");
         let (recorder, writer) = super::super::record::start(&path, "lo0", 1024).unwrap();
         let opts = DaemonOptions {
-            params: GatewayParams::default(),
-            stats: false,
             recorder: Some(recorder),
-            stop: stop.clone(),
-            max_cycles: None,
-            systemd: Systemd::from_env(),
+            ..DaemonOptions::new(GatewayParams::default(), stop.clone())
         };
         let net = Network::embedded();
         let map = SignalMap::embedded(&net).unwrap();

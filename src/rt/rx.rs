@@ -1,6 +1,7 @@
-//! The receive loop: a thread of its own that blocks in [`Transport::recv`] and hands every
-//! frame, stamped with its receive time, to the thread that runs the cycle, through a bounded
-//! queue. The daemon feeds the gateway from it, the real-time simulated vehicle its motors.
+//! The receive loop: a thread of its own per bus that blocks in [`Transport::recv`] and hands
+//! every frame, stamped with its receive time and its bus, to the thread that runs the cycle,
+//! through one bounded queue (so frames of all buses come out in the order they arrived). The
+//! daemon feeds the gateway from it, the real-time simulated vehicle its motors.
 //!
 //! The queue is a bounded `sync_channel`: no allocation per frame, and a full queue drops
 //! (and counts) a frame rather than blocking the receive thread. Error frames and receive
@@ -18,7 +19,7 @@ use std::time::{Duration, SystemTime};
 use super::clock::{wall_us, Timebase};
 use super::rate_limit::RateLimit;
 use super::transport::{bump, Received, Transport};
-use crate::can::CanFrame;
+use crate::can::{Bus, CanFrame};
 
 /// A received frame on its way to the cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,42 +27,70 @@ pub struct RxItem {
     /// [us] receive time in the [`Timebase`] the loop was started with (the kernel's receive
     /// timestamp carried over by its age).
     pub t_us: u64,
+    /// The bus it was received on.
+    pub bus: Bus,
     /// The frame.
     pub frame: CanFrame,
 }
 
-/// The running receive thread and the consuming end of its queue.
+/// The running receive threads and the consuming end of their queue.
 pub struct RxLoop {
     queue: Receiver<RxItem>,
     stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
-    handle: JoinHandle<()>,
+    handles: Vec<JoinHandle<()>>,
 }
 
 impl RxLoop {
-    /// Receive from `bus` on a thread called `name`, stamping frames in `tb`; at most
-    /// `capacity` frames wait in the queue.
+    /// Receive from `bus` (the network's one bus, [`Bus::MAIN`]) on a thread called `name`,
+    /// stamping frames in `tb`; at most `capacity` frames wait in the queue.
     pub fn spawn(
         name: &str,
         bus: Arc<dyn Transport>,
         tb: Timebase,
         capacity: usize,
     ) -> io::Result<RxLoop> {
+        Self::spawn_buses(name, vec![bus], tb, capacity)
+    }
+
+    /// Receive from each of `buses` (bus `k` is [`Bus`]`(k)`) on a thread of its own, called
+    /// `name` and the bus number, into one queue of at most `capacity` frames.
+    pub fn spawn_buses(
+        name: &str,
+        buses: Vec<Arc<dyn Transport>>,
+        tb: Timebase,
+        capacity: usize,
+    ) -> io::Result<RxLoop> {
         let (tx, queue) = sync_channel(capacity.max(1));
         let stop = Arc::new(AtomicBool::new(false));
         let dropped = Arc::new(AtomicU64::new(0));
-        let handle = {
-            let (stop, dropped) = (stop.clone(), dropped.clone());
-            std::thread::Builder::new()
-                .name(name.to_string())
-                .spawn(move || receive(&*bus, &tx, tb, &stop, &dropped))?
-        };
-        Ok(RxLoop {
+        let mut rx = RxLoop {
             queue,
             stop,
             dropped,
-            handle,
-        })
+            handles: Vec::with_capacity(buses.len()),
+        };
+        let several = buses.len() > 1;
+        for (k, transport) in buses.into_iter().enumerate() {
+            let (stop, dropped, tx) = (rx.stop.clone(), rx.dropped.clone(), tx.clone());
+            let bus = Bus(u8::try_from(k).map_err(|_| io::Error::other("too many buses"))?);
+            let thread = if several {
+                format!("{name}{k}")
+            } else {
+                name.to_string()
+            };
+            let spawned = std::thread::Builder::new()
+                .name(thread)
+                .spawn(move || receive(&*transport, bus, &tx, tb, &stop, &dropped));
+            match spawned {
+                Ok(h) => rx.handles.push(h),
+                Err(e) => {
+                    let _ = rx.stop();
+                    return Err(e);
+                }
+            }
+        }
+        Ok(rx)
     }
 
     /// The oldest queued frame, if any; never blocks.
@@ -74,19 +103,24 @@ impl RxLoop {
         self.dropped.load(Ordering::Relaxed)
     }
 
-    /// End the thread (within the transport's poll interval) and wait for it; the frames
+    /// End the threads (within the transports' poll interval) and wait for them; the frames
     /// dropped over the whole run.
     pub fn stop(self) -> io::Result<u64> {
         self.stop.store(true, Ordering::Relaxed);
-        self.handle
-            .join()
-            .map_err(|_| io::Error::other("the receive thread panicked"))?;
+        let mut panicked = false;
+        for h in self.handles {
+            panicked |= h.join().is_err();
+        }
+        if panicked {
+            return Err(io::Error::other("a receive thread panicked"));
+        }
         Ok(self.dropped.load(Ordering::Relaxed))
     }
 }
 
 fn receive(
-    bus: &dyn Transport,
+    transport: &dyn Transport,
+    bus: Bus,
     queue: &SyncSender<RxItem>,
     tb: Timebase,
     stop: &AtomicBool,
@@ -99,12 +133,12 @@ fn receive(
         RateLimit::new(second),
     );
     while !stop.load(Ordering::Relaxed) {
-        match bus.recv() {
+        match transport.recv() {
             Ok(None) => {}
             Ok(Some(Received::Frame { frame, rx_time })) => {
                 let now_us = tb.now_us();
                 let t_us = tb.from_wall(rx_time, wall_us(SystemTime::now()), now_us);
-                match queue.try_send(RxItem { t_us, frame }) {
+                match queue.try_send(RxItem { t_us, bus, frame }) {
                     Ok(()) => {}
                     Err(TrySendError::Full(_)) => {
                         bump(dropped);
@@ -171,5 +205,34 @@ mod tests {
             .iter()
             .all(|g| g.t_us + 1000 >= t0 && g.t_us <= tb.now_us()));
         assert_eq!(rx.stop().unwrap(), 6);
+    }
+
+    #[test]
+    fn frames_of_several_buses_come_out_of_one_queue_with_their_bus() {
+        let (mut a, mut b) = (
+            loopback::bus(2, Duration::from_millis(5)),
+            loopback::bus(2, Duration::from_millis(5)),
+        );
+        let (peer_a, peer_b) = (a.pop().unwrap(), b.pop().unwrap());
+        let buses: Vec<Arc<dyn Transport>> =
+            vec![Arc::new(a.pop().unwrap()), Arc::new(b.pop().unwrap())];
+        let rx = RxLoop::spawn_buses("test-rx", buses, Timebase::start(), 64).unwrap();
+        for i in 0..6u8 {
+            let f = CanFrame::new(0x10, false, &[i]).unwrap();
+            if i % 2 == 0 {
+                peer_a.send(&f)
+            } else {
+                peer_b.send(&f)
+            }
+            .unwrap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        let got: Vec<(Bus, u8)> = std::iter::from_fn(|| rx.try_next())
+            .map(|g| (g.bus, g.frame.data()[0]))
+            .collect();
+        let want: Vec<(Bus, u8)> = (0..6u8).map(|i| (Bus(i % 2), i)).collect();
+        assert_eq!(got, want, "each frame with its bus, in arrival order");
+        assert_eq!(rx.stop().unwrap(), 0);
     }
 }

@@ -93,6 +93,21 @@ impl BusCounters {
     }
 }
 
+impl BusCountersSnapshot {
+    /// The two counts added, field by field (several buses' totals).
+    pub fn plus(&self, o: &BusCountersSnapshot) -> BusCountersSnapshot {
+        BusCountersSnapshot {
+            rx_frames: self.rx_frames + o.rx_frames,
+            rx_errors: self.rx_errors + o.rx_errors,
+            rx_error_frames: self.rx_error_frames + o.rx_error_frames,
+            bus_off: self.bus_off + o.bus_off,
+            tx_frames: self.tx_frames + o.tx_frames,
+            tx_queue_full: self.tx_queue_full + o.tx_queue_full,
+            tx_errors: self.tx_errors + o.tx_errors,
+        }
+    }
+}
+
 /// Count one event.
 pub(super) fn bump(c: &AtomicU64) {
     c.fetch_add(1, Ordering::Relaxed);

@@ -175,7 +175,7 @@ impl SimVehicle {
                 let net = self.bus.network();
                 out.extend(
                     sent.iter()
-                        .filter_map(|&(b, f)| injector.filter(t, b, &f, net).map(|f| (b, f))),
+                        .filter_map(|bf| injector.filter(t, bf, net).map(|f| (bf.0, f))),
                 );
                 injector.extra(t, net, out);
                 self.faults = Some((injector, sent));

@@ -5,14 +5,18 @@
 //! alter it), and [`FaultInjector::extra`] adds frames of its own (a flood, a spoofed torque
 //! request). Each fault is active from its start time for its duration (or forever).
 //!
+//! Counters and checksums are those of each message's E2E scheme: tvgw's own `COUNTER` and
+//! `CHECKSUM` by default, the signal map's ([`FaultInjector::with_map`]) where it declares
+//! one, so a fault acts on a production network's split counter or 4-bit checksum alike.
+//!
 //! Faults are written `KIND[:ARG]@START_S[+DURATION_S]` (the `--fault` option of
 //! `tvgw sim-ecu`, and the tests):
 //!
 //! | kind | ARG (default) | effect |
 //! |---|---|---|
 //! | `stop` | message (`IMU`) | the message is no longer sent |
-//! | `crc` | message (`WHEEL_SPEEDS`) | CHECKSUM byte inverted |
-//! | `counter-freeze` | message (`STEERING`) | COUNTER stays at its value at the start, CRC valid |
+//! | `crc` | message (`WHEEL_SPEEDS`) | every bit of its checksum field(s) inverted |
+//! | `counter-freeze` | message (`STEERING`) | its counter stays at its value at the start, checksum valid |
 //! | `wrong-length` | message (`IMU`) | the last byte is cut off |
 //! | `value` | `MESSAGE.SIGNAL=VALUE` (`IMU.YAW_RATE=250`) | the signal is set to VALUE (DBC units), CRC valid |
 //! | `scale` | `MESSAGE.SIGNAL*FACTOR` (`WHEEL_SPEEDS.WHEEL_SPEED_FL*1.5`) | the signal is multiplied, CRC valid |
@@ -29,7 +33,9 @@ use std::fmt;
 use std::str::FromStr;
 
 use super::bus::BusFrame;
-use crate::can::{e2e, Bus, CanFrame, Message, Network};
+use crate::can::e2e::Scheme;
+use crate::can::map::SignalMap;
+use crate::can::{Bus, CanFrame, Message, Network};
 
 /// What a fault does.
 #[derive(Clone, Debug, PartialEq)]
@@ -247,6 +253,8 @@ pub const MAX_EXTRA_PER_CALL: usize = 256;
 #[derive(Clone, Debug)]
 pub struct FaultInjector {
     faults: Vec<Active>,
+    /// Each message's E2E scheme (`None`: it has none that faults could act on).
+    schemes: Vec<Option<Scheme>>,
     motor_status: Vec<usize>,
     flood_ids: Vec<u32>,
     /// Frames dropped, altered and added so far.
@@ -322,6 +330,7 @@ impl FaultInjector {
             .collect();
         Ok(Self {
             faults,
+            schemes: net.messages.iter().map(|m| Scheme::tvgw(m).ok()).collect(),
             motor_status,
             flood_ids,
             dropped: 0,
@@ -330,15 +339,20 @@ impl FaultInjector {
         })
     }
 
-    /// A frame the ECU sends on `bus` at `now_s` [s]: the frame to put on the bus, or `None`
-    /// when a fault drops it.
-    pub fn filter(
-        &mut self,
-        now_s: f64,
-        bus: Bus,
-        frame: &CanFrame,
-        net: &Network,
-    ) -> Option<CanFrame> {
+    /// The E2E schemes of `map` where it declares one (else tvgw's own stays).
+    pub fn with_map(mut self, map: &SignalMap) -> Self {
+        for (m, s) in self.schemes.iter_mut().enumerate() {
+            if let Some(e2e) = map.e2e(m) {
+                *s = Some(*e2e);
+            }
+        }
+        self
+    }
+
+    /// A frame the ECU sends at `now_s` [s], on its bus: the frame to put on that bus, or
+    /// `None` when a fault drops it.
+    pub fn filter(&mut self, now_s: f64, sent: &BusFrame, net: &Network) -> Option<CanFrame> {
+        let &(bus, ref frame) = sent;
         let Some(m) = net.message_on(bus, frame.raw_id(), frame.is_extended()) else {
             return Some(*frame);
         };
@@ -364,18 +378,10 @@ impl FaultInjector {
                     return None;
                 }
                 FaultKind::CorruptCrc(_) if targets => {
-                    if let Some(b) = msg.checksum_byte() {
-                        if b < len {
-                            data[b] ^= 0xFF;
-                            changed = true;
-                        }
-                    }
+                    changed |= corrupt_checksum(self.schemes[m].as_ref(), msg, &mut data);
                 }
                 FaultKind::FreezeCounter(_) if targets => {
-                    let current = msg
-                        .counter
-                        .and_then(|c| msg.raw(&data[..len], c))
-                        .map(|r| r as u8);
+                    let current = counter_of(self.schemes[m].as_ref(), msg, &data);
                     if let Some(c) = current {
                         let frozen = *f.frozen_counter.get_or_insert(c);
                         reprotect = Some(frozen);
@@ -386,19 +392,25 @@ impl FaultInjector {
                     changed = true;
                 }
                 FaultKind::SetValue { value, .. } if targets => {
-                    if let (Some(s), Some(c)) = (f.signal, counter_of(msg, &data[..len])) {
+                    if let (Some(s), Some(c)) =
+                        (f.signal, counter_of(self.schemes[m].as_ref(), msg, &data))
+                    {
                         set_signal(msg, &mut data, s, |_| *value);
                         reprotect.get_or_insert(c);
                     }
                 }
                 FaultKind::Scale { factor, .. } if targets => {
-                    if let (Some(s), Some(c)) = (f.signal, counter_of(msg, &data[..len])) {
+                    if let (Some(s), Some(c)) =
+                        (f.signal, counter_of(self.schemes[m].as_ref(), msg, &data))
+                    {
                         set_signal(msg, &mut data, s, |v| v * factor);
                         reprotect.get_or_insert(c);
                     }
                 }
                 FaultKind::MotorFault(_) if targets => {
-                    if let (Some(s), Some(c)) = (f.signal, counter_of(msg, &data[..len])) {
+                    if let (Some(s), Some(c)) =
+                        (f.signal, counter_of(self.schemes[m].as_ref(), msg, &data))
+                    {
                         set_signal(msg, &mut data, s, |_| 1.0);
                         reprotect.get_or_insert(c);
                     }
@@ -421,11 +433,10 @@ impl FaultInjector {
         let crc_fault = self.faults.iter().any(|f| {
             f.on(now_s) && f.message == Some(m) && matches!(f.spec.kind, FaultKind::CorruptCrc(_))
         });
-        let protected = e2e::protect(msg, c, data).is_ok();
+        let scheme = self.schemes[m].as_ref();
+        let protected = scheme.is_some_and(|s| s.protect(msg, c, data).is_ok());
         if crc_fault {
-            if let Some(b) = msg.checksum_byte() {
-                data[b] ^= 0xFF;
-            }
+            corrupt_checksum(scheme, msg, data);
         }
         protected
     }
@@ -468,9 +479,12 @@ impl FaultInjector {
                             }
                         }
                         let mut data = [0u8; 8];
+                        let scheme = self.schemes[m];
                         let ok = msg.encode(&values, &mut data).is_ok()
-                            && e2e::protect(msg, f.spoof_counter, &mut data).is_ok();
-                        f.spoof_counter = e2e::counter_next(f.spoof_counter);
+                            && scheme.is_some_and(|s| {
+                                s.protect(msg, f.spoof_counter, &mut data).is_ok()
+                            });
+                        f.spoof_counter = scheme.map_or(0, |s| s.next_counter(f.spoof_counter));
                         if ok {
                             CanFrame::new(msg.id, msg.extended, &data[..msg.len.min(8)])
                                 .map(|f| (msg.bus, f))
@@ -495,8 +509,22 @@ impl FaultInjector {
     }
 }
 
-fn counter_of(msg: &crate::can::Message, data: &[u8]) -> Option<u8> {
-    msg.counter.and_then(|c| msg.raw(data, c)).map(|r| r as u8)
+/// The counter of `data` under `scheme`, if it has one.
+fn counter_of(scheme: Option<&Scheme>, msg: &Message, data: &[u8]) -> Option<u8> {
+    let c = scheme?.counter?;
+    Some(c.fields.read(msg, data) as u8)
+}
+
+/// Invert every bit of the checksum field(s) of `scheme` in `data` (a whole classic payload):
+/// under any of the algorithms a changed checksum is a wrong one. Whether there was one.
+fn corrupt_checksum(scheme: Option<&Scheme>, msg: &Message, data: &mut [u8]) -> bool {
+    let Some(cs) = scheme.and_then(|s| s.checksum) else {
+        return false;
+    };
+    let mask = (1u32 << cs.fields.width().min(16)) - 1;
+    let v = cs.fields.read(msg, data);
+    cs.fields.write(msg, data, v ^ mask as u16);
+    true
 }
 
 /// Decode `data`, replace signal `s` by `f(value)`, encode back (counter and CRC are
@@ -516,6 +544,7 @@ fn set_signal(msg: &crate::can::Message, data: &mut [u8; 8], s: usize, f: impl F
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::e2e;
 
     fn frame_of(net: &Network, name: &str, counter: u8, set: &[(&str, f64)]) -> CanFrame {
         let m = net.message_by_name(name).unwrap();
@@ -575,25 +604,27 @@ mod tests {
 
         // Before the start nothing changes.
         assert_eq!(
-            inj("stop:IMU@1").filter(0.5, Bus::MAIN, &imu, &net),
+            inj("stop:IMU@1").filter(0.5, &(Bus::MAIN, imu), &net),
             Some(imu)
         );
-        assert_eq!(inj("stop:IMU@1").filter(1.5, Bus::MAIN, &imu, &net), None);
+        assert_eq!(inj("stop:IMU@1").filter(1.5, &(Bus::MAIN, imu), &net), None);
         assert_eq!(
-            inj("stop:IMU@1+0.2").filter(1.3, Bus::MAIN, &imu, &net),
+            inj("stop:IMU@1+0.2").filter(1.3, &(Bus::MAIN, imu), &net),
             Some(imu)
         );
 
-        let f = inj("crc:IMU@0").filter(0.0, Bus::MAIN, &imu, &net).unwrap();
+        let f = inj("crc:IMU@0")
+            .filter(0.0, &(Bus::MAIN, imu), &net)
+            .unwrap();
         assert!(e2e::verify(imu_msg, f.data()).is_err());
 
         let f = inj("wrong-length:IMU@0")
-            .filter(0.0, Bus::MAIN, &imu, &net)
+            .filter(0.0, &(Bus::MAIN, imu), &net)
             .unwrap();
         assert_eq!(f.data().len(), imu_msg.len - 1);
 
         let f = inj("value:IMU.YAW_RATE=250@0")
-            .filter(0.0, Bus::MAIN, &imu, &net)
+            .filter(0.0, &(Bus::MAIN, imu), &net)
             .unwrap();
         assert_eq!(e2e::verify(imu_msg, f.data()), Ok(3));
         let mut v = vec![0.0; imu_msg.signals.len()];
@@ -603,14 +634,14 @@ mod tests {
         let mut fr = inj("counter-freeze:IMU@0");
         for c in 3..10u8 {
             let src = frame_of(&net, "IMU", c, &[]);
-            let f = fr.filter(0.0, Bus::MAIN, &src, &net).unwrap();
+            let f = fr.filter(0.0, &(Bus::MAIN, src), &net).unwrap();
             assert_eq!(e2e::verify(imu_msg, f.data()), Ok(3), "frozen at the first");
         }
 
         let mut ms = inj("motor-status-stop@0");
         let st = frame_of(&net, "MOTOR_STATUS_FR", 0, &[]);
-        assert_eq!(ms.filter(0.0, Bus::MAIN, &st, &net), None);
-        assert_eq!(ms.filter(0.0, Bus::MAIN, &imu, &net), Some(imu));
+        assert_eq!(ms.filter(0.0, &(Bus::MAIN, st), &net), None);
+        assert_eq!(ms.filter(0.0, &(Bus::MAIN, imu), &net), Some(imu));
     }
 
     #[test]
@@ -636,6 +667,44 @@ mod tests {
         for (i, (b, f)) in out.iter().enumerate() {
             assert_eq!((*b, f.raw_id()), (m.bus, m.id));
             assert_eq!(e2e::verify(m, f.data()), Ok((i % 16) as u8));
+        }
+    }
+
+    /// On a production-style network the faults act on each message's own scheme: a 4-bit
+    /// XOR checksum, a checksum and a counter each split over two 2-bit fields.
+    #[test]
+    fn faults_follow_the_maps_e2e_schemes() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+        let net = crate::config::load_dbc(Some(&dir.join("oem_style.dbc"))).unwrap();
+        let text = std::fs::read_to_string(dir.join("oem_style.map.toml")).unwrap();
+        let map = SignalMap::parse_for_vehicle(&text, "oem_style.map.toml", &net, 0.35).unwrap();
+        let inj = |s: &str| {
+            FaultInjector::new(&[s.parse().unwrap()], &net)
+                .unwrap()
+                .with_map(&map)
+        };
+        for name in ["SAS11", "WHL_SPD11"] {
+            let m = net.message_by_name(name).unwrap();
+            let (msg, scheme) = (&net.messages[m], map.e2e(m).unwrap());
+            let mut data = [0u8; 8];
+            scheme.protect(msg, 5, &mut data).unwrap();
+            let good = CanFrame::new(msg.id, false, &data[..msg.len]).unwrap();
+            let bad = inj(&format!("crc:{name}@0"))
+                .filter(0.0, &(Bus::MAIN, good), &net)
+                .unwrap();
+            assert_eq!(scheme.verify(msg, good.data()), Ok(Some(5)), "{name}");
+            assert!(scheme.verify(msg, bad.data()).is_err(), "{name}: corrupt");
+            let mut frozen = inj(&format!("counter-freeze:{name}@0"));
+            for c in 5..9u8 {
+                scheme.protect(msg, c, &mut data).unwrap();
+                let f = CanFrame::new(msg.id, false, &data[..msg.len]).unwrap();
+                let out = frozen.filter(0.0, &(Bus::MAIN, f), &net).unwrap();
+                assert_eq!(
+                    scheme.verify(msg, out.data()),
+                    Ok(Some(5)),
+                    "{name}: frozen"
+                );
+            }
         }
     }
 }

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::can::map::SignalMap;
-use crate::can::{Bus, Network};
+use crate::can::Network;
 use crate::gateway::OwnFrames;
 use crate::rt::{DeadlineTimer, Histogram, Percentiles, RxLoop, Timebase, Transport, Wakeup};
 
@@ -78,7 +78,8 @@ pub struct VehicleRun {
 struct Loop {
     vehicle: SimVehicle,
     own: OwnFrames,
-    bus: Arc<dyn Transport>,
+    /// One transport per bus, by [`Bus`] index.
+    buses: Vec<Arc<dyn Transport>>,
     status: Option<GatewayStatus>,
     per_row: u64,
     total_steps: u64,
@@ -91,8 +92,8 @@ struct Loop {
     send_errors: u64,
 }
 
-/// Run `vehicle` in real time on `bus` until its scenario ends (or `opts.stop`); `net` and
-/// `map` say which frames are the gateway's.
+/// Run `vehicle` in real time on `bus` (a network of one bus) until its scenario ends (or
+/// `opts.stop`); `net` and `map` say which frames are the gateway's.
 pub fn run(
     vehicle: SimVehicle,
     net: &Network,
@@ -100,9 +101,28 @@ pub fn run(
     bus: Arc<dyn Transport>,
     opts: VehicleOptions,
 ) -> io::Result<VehicleRun> {
-    let rx = RxLoop::spawn(
+    run_buses(vehicle, net, map, vec![bus], opts)
+}
+
+/// [`run`] on one transport per bus of `net` (`buses[k]` is bus `k`): each frame goes out on
+/// its message's bus, the gateway's frames are taken on theirs.
+pub fn run_buses(
+    vehicle: SimVehicle,
+    net: &Network,
+    map: &SignalMap,
+    buses: Vec<Arc<dyn Transport>>,
+    opts: VehicleOptions,
+) -> io::Result<VehicleRun> {
+    if buses.len() != net.buses.len() {
+        return Err(io::Error::other(format!(
+            "{} transports for a network of {} buses",
+            buses.len(),
+            net.buses.len()
+        )));
+    }
+    let rx = RxLoop::spawn_buses(
         "sim-ecu-rx",
-        bus.clone(),
+        buses.clone(),
         Timebase::start(),
         RX_QUEUE_FRAMES,
     )?;
@@ -112,7 +132,7 @@ pub fn run(
     let mut lp = Loop {
         vehicle,
         own: OwnFrames::new(net, map),
-        bus,
+        buses,
         status: None,
         per_row,
         total_steps,
@@ -172,12 +192,12 @@ impl Loop {
         while let Some(item) = rx.try_next() {
             let status = self
                 .own
-                .decode(Bus::MAIN, &item.frame)
+                .decode(item.bus, &item.frame)
                 .and_then(|f| GatewayStatus::from_frame(&f));
             if let Some(s) = status {
                 self.status = Some(s);
             } else if running {
-                self.vehicle.on_frame(Bus::MAIN, &item.frame);
+                self.vehicle.on_frame(item.bus, &item.frame);
             }
         }
     }
@@ -200,8 +220,12 @@ impl Loop {
     fn step(&mut self) {
         self.out.clear();
         self.vehicle.emit(&mut self.out);
-        for (_, f) in &self.out {
-            if let Err(e) = self.bus.send(f) {
+        for (bus, f) in &self.out {
+            let sent = match self.buses.get(bus.index()) {
+                Some(t) => t.send(f).map_err(|e| e.to_string()),
+                None => Err(format!("frame {:#x}: no bus {}", f.raw_id(), bus.0)),
+            };
+            if let Err(e) = sent {
                 self.send_errors += 1;
                 if self.send_errors <= 10 {
                     tracing::warn!("{e}");

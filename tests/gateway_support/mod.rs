@@ -254,7 +254,7 @@ impl Rig {
                 if self.t_us % period_us == 0 {
                     let f = self.frame(m);
                     let bus = self.net.messages[m].bus;
-                    if let Some(f) = self.injector.filter(t, bus, &f, &self.net) {
+                    if let Some(f) = self.injector.filter(t, &(bus, f), &self.net) {
                         self.gw.on_frame(self.t_us, bus, &f);
                     }
                 }
