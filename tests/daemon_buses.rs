@@ -166,4 +166,36 @@ fn daemon_on_two_buses_never_sends_on_the_read_only_one_and_replays_exactly() {
         replayed.lines().all(|l| l.contains(") can1 ")),
         "every replayed frame on the powertrain interface"
     );
+
+    // decode with the map: each frame looked up on its interface's bus, E2E by its scheme.
+    let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
+        .args(["decode", "--map", map_file().to_str().unwrap()])
+        .arg(&rec_path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut seen = std::collections::BTreeMap::new();
+    for line in String::from_utf8(out.stdout).unwrap().lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        if v["iface"] == "tvgw-stop" {
+            continue;
+        }
+        let key = (v["bus"].to_string(), v["name"].to_string());
+        assert!(v["e2e"] == "ok" || v["e2e"] == "none", "{line}");
+        *seen.entry(key).or_insert(0) += 1;
+    }
+    for (bus, name) in [
+        ("chassis", "SAS11"),
+        ("chassis", "WHL_SPD11"),
+        ("powertrain", "MOTOR_TORQUE_REQ_FL"),
+        ("powertrain", "TVGW_STATUS"),
+    ] {
+        let key = (format!("{bus:?}"), format!("{name:?}"));
+        assert!(seen.contains_key(&key), "{key:?} not in {seen:?}");
+    }
+    assert!(seen.keys().all(|(_, n)| n != "null"), "{seen:?}");
 }

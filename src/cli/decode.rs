@@ -9,7 +9,10 @@
 //! has COUNTER and CHECKSUM; remote and error frames are marked `"remote": true` / `"error_frame":
 //! true`, CAN FD frames `"fd": true` and their `"fd_flags"` (BRS 1, ESI 2, FDF 4); a frame too
 //! short for its message gets `"decode_error"`. The DBC is loaded leniently: a message it
-//! cannot compile is skipped with a warning naming it on stderr. Malformed lines go to
+//! cannot compile is skipped with a warning naming it on stderr. A map with `[buses]` brings
+//! its own DBCs (loaded strictly, as `tvgw run` does): each line's interface names its bus
+//! (the map's `iface`, or `--bus NAME=IFACE`), the message is looked up on that bus, and the
+//! object carries `"bus"`; a line of another interface decodes as an unknown frame. Malformed lines go to
 //! stderr with their line number and are skipped; the exit status is then 1.
 
 use std::fs::File;
@@ -22,7 +25,8 @@ use anyhow::Context;
 use tvgw::can::candump::{Reader, Record};
 use tvgw::can::e2e::Scheme;
 use tvgw::can::map::SignalMap;
-use tvgw::can::{Message, Multiplex, Network, Signal, ValueType};
+use tvgw::can::map_buses;
+use tvgw::can::{Bus, Message, Multiplex, Network, Signal, ValueType};
 
 /// Arguments of `tvgw decode`.
 #[derive(clap::Args, Debug)]
@@ -34,6 +38,9 @@ pub struct Args {
     /// scheme on messages with COUNTER and CHECKSUM).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
+    /// The interface of a bus the map's `[buses]` names (repeatable), over the map's `iface`.
+    #[arg(long = "bus", value_name = "NAME=IFACE")]
+    pub buses: Vec<String>,
     /// `candump -L` log to read; standard input when absent or `-`.
     #[arg(value_name = "LOG")]
     pub log: Option<PathBuf>,
@@ -50,14 +57,30 @@ fn schemes(net: &Network, map: Option<&SignalMap>) -> Vec<Option<Scheme>> {
         .collect()
 }
 
-pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let net = super::dbc::load_lenient(args.dbc.as_deref(), "decode")?;
+/// The network and the map of `args`, with each bus's interface when the map has several
+/// buses (else empty: every interface is the one bus).
+fn network(args: &Args) -> anyhow::Result<(Network, Option<SignalMap>, Vec<String>)> {
     // Wheel speeds in linear units need a radius; the E2E schemes do not depend on it.
     let radius = tvgw::config::Config::embedded().vehicle.wheel_radius_m;
+    if let Some(p) = &args.map {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
+        if !map_buses::declared(&text, &p.display().to_string())?.is_empty() {
+            let (net, map) = tvgw::config::load_network(args.dbc.as_deref(), Some(p), radius)?;
+            let ifaces = tvgw::config::bus_ifaces(&net, None, &args.buses)?;
+            return Ok((net, Some(map), ifaces));
+        }
+    }
+    let net = super::dbc::load_lenient(args.dbc.as_deref(), "decode")?;
     let map = match &args.map {
         Some(p) => Some(tvgw::config::load_map(Some(p), &net, radius)?),
         None => None,
     };
+    Ok((net, map, Vec::new()))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let (net, map, ifaces) = network(&args)?;
     let schemes = schemes(&net, map.as_ref());
     let input: Box<dyn BufRead> = match &args.log {
         Some(p) if p.as_os_str() != "-" => {
@@ -86,7 +109,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         match item {
             Ok(rec) => {
                 line.clear();
-                frame_json(&net, &schemes, &rec, &mut slots, &mut line);
+                let bus = match ifaces.as_slice() {
+                    [] => Some(Bus::MAIN),
+                    several => several
+                        .iter()
+                        .position(|i| *i == rec.iface)
+                        .map(|k| Bus(k as u8)),
+                };
+                frame_json(&net, &schemes, &rec, bus, &mut slots, &mut line);
                 if let Err(e) = writeln!(out, "{line}") {
                     return finish_on_write_error(e);
                 }
@@ -135,11 +165,13 @@ fn json_value(sig: &Signal, v: f64) -> String {
     }
 }
 
-/// One record as a JSON object (no newline); `schemes` holds each message's E2E scheme.
+/// One record, received on `bus` (`None`: none of the network's), as a JSON object (no
+/// newline); `schemes` holds each message's E2E scheme.
 pub fn frame_json(
     net: &Network,
     schemes: &[Option<Scheme>],
     rec: &Record,
+    bus: Option<Bus>,
     slots: &mut [f64],
     s: &mut String,
 ) {
@@ -154,10 +186,12 @@ pub fn frame_json(
         f.raw_id(),
         f.is_extended()
     );
-    let index = if f.is_error() {
-        None
-    } else {
-        net.message_index(f.raw_id(), f.is_extended())
+    if let (Some(b), true) = (bus.and_then(|b| net.bus(b)), net.buses.len() > 1) {
+        let _ = write!(s, ",\"bus\":{}", json_str(&b.name));
+    }
+    let index = match bus {
+        Some(b) if !f.is_error() => net.message_on(b, f.raw_id(), f.is_extended()),
+        _ => None,
     };
     let msg = index.map(|i| &net.messages[i]);
     match msg {
@@ -242,7 +276,7 @@ mod tests {
         let rec: Record = "(1436509052.249713) vcan0 0B0#0100000000000000"
             .parse()
             .unwrap();
-        frame_json(&net, &schemes, &rec, &mut slots, &mut s);
+        frame_json(&net, &schemes, &rec, Some(Bus::MAIN), &mut slots, &mut s);
         let v: serde_json::Value = serde_json::from_str(&s).unwrap();
         assert_eq!(v["t"].as_f64(), Some(1436509052.249713));
         assert_eq!(v["id"], 176);
@@ -251,14 +285,14 @@ mod tests {
         assert!(v["e2e"].as_str().unwrap().contains("CHECKSUM"));
         s.clear();
         let rec: Record = "(1.000000) vcan0 7FF#00".parse().unwrap();
-        frame_json(&net, &schemes, &rec, &mut slots, &mut s);
+        frame_json(&net, &schemes, &rec, Some(Bus::MAIN), &mut slots, &mut s);
         assert_eq!(
             s,
             r#"{"t":1.000000,"iface":"vcan0","id":2047,"extended":false,"name":null,"signals":{}}"#
         );
         s.clear();
         let rec: Record = "(1.000000) vcan0 0B0#0100".parse().unwrap();
-        frame_json(&net, &schemes, &rec, &mut slots, &mut s);
+        frame_json(&net, &schemes, &rec, Some(Bus::MAIN), &mut slots, &mut s);
         let v: serde_json::Value = serde_json::from_str(&s).unwrap();
         assert!(
             v["decode_error"].as_str().unwrap().contains("WHEEL_SPEEDS"),
