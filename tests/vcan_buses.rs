@@ -24,7 +24,9 @@ use tvgw::can::candump::Record;
 use tvgw::can::map::{Output, SignalMap};
 use tvgw::can::{status, Bus, Network};
 use tvgw::gateway::OwnFrames;
-use vcan_support::{candump, read_log, read_trace, tvgw, Proc};
+use vcan_support::{
+    candump, deployed_config, equipment, read_log, read_trace, run_dir, tvgw, Proc,
+};
 
 const CHASSIS: Bus = Bus(0);
 const POWERTRAIN: Bus = Bus(1);
@@ -48,19 +50,16 @@ fn two_ifaces(test: &str) -> Option<[String; 2]> {
 
 /// What one run left: each bus's candump log, the vehicle's trace and stderr.
 struct Run {
-    _dir: tempfile::TempDir,
+    _dir: vcan_support::RunDir,
     logs: [Vec<Record>; 2],
     trace: PathBuf,
     sim_err: String,
 }
 
-/// Gateway, vehicle and a candump per bus; the gateway stopped with SIGINT once the
-/// vehicle is done.
-fn run(ifaces: &[String; 2], scenario: &[&str], duration_s: f64) -> Run {
-    let dir = match Path::new("/dev/shm") {
-        p if p.is_dir() => tempfile::tempdir_in(p).unwrap(),
-        _ => tempfile::tempdir().unwrap(),
-    };
+/// Gateway (as deployed), vehicle and a candump per bus (test equipment, nice 19); the
+/// gateway stopped with SIGINT once the vehicle is done.
+fn run(test: &str, ifaces: &[String; 2], scenario: &[&str], duration_s: f64) -> Run {
+    let dir = run_dir(test);
     let sub: Vec<PathBuf> = ["chassis", "powertrain"]
         .iter()
         .map(|b| {
@@ -87,13 +86,17 @@ fn run(ifaces: &[String; 2], scenario: &[&str], duration_s: f64) -> Run {
     let mut gw = Proc::spawn(
         "run",
         dir.path(),
-        Command::new(tvgw()).arg("run").args(&net_args),
+        Command::new(tvgw())
+            .arg("run")
+            .args(&net_args)
+            .arg("--config")
+            .arg(deployed_config(dir.path())),
     );
     let trace = dir.path().join("vcan.csv");
     let mut sim = Proc::spawn(
         "sim-ecu",
         dir.path(),
-        Command::new(tvgw())
+        equipment(&mut Command::new(tvgw()))
             .arg("sim-ecu")
             .args(&net_args)
             .args(scenario)
@@ -118,8 +121,15 @@ fn run(ifaces: &[String; 2], scenario: &[&str], duration_s: f64) -> Run {
         cd.signal(libc::SIGINT);
         cd.wait(Duration::from_secs(10));
     }
+    // Beside the other files, where the run directory keeps them.
+    let keep = |log: &Path, bus: &str| {
+        let to = dir.path().join(format!("candump-{bus}.log"));
+        std::fs::rename(log, &to).unwrap();
+        to
+    };
+    let (k0, k1) = (keep(&log0, "chassis"), keep(&log1, "powertrain"));
     Run {
-        logs: [read_log(&log0), read_log(&log1)],
+        logs: [read_log(&k0), read_log(&k1)],
         trace,
         sim_err,
         _dir: dir,
@@ -130,13 +140,13 @@ const LANE_CHANGE: [&str; 4] = ["--scenario", "dlc", "--preview-s", "1.5"];
 
 #[test]
 fn closed_loop_over_two_buses_never_sends_on_the_chassis_bus() {
-    let Some(ifaces) = two_ifaces("closed_loop_over_two_buses_never_sends_on_the_chassis_bus")
-    else {
+    let test = "closed_loop_over_two_buses_never_sends_on_the_chassis_bus";
+    let Some(ifaces) = two_ifaces(test) else {
         return;
     };
     let (net, map) = network();
     let duration_s = 6.0;
-    let r = run(&ifaces, &LANE_CHANGE, duration_s);
+    let r = run(test, &ifaces, &LANE_CHANGE, duration_s);
 
     // Chassis bus: the vehicle's sensor messages only.
     let [chassis, powertrain] = &r.logs;
@@ -226,8 +236,8 @@ fn detection_us(own: &mut OwnFrames, log: &[Record], t0_us: u64, bit: u32) -> u6
 
 #[test]
 fn faults_on_the_vehicle_makers_schemes_are_detected_over_vcan() {
-    let Some(ifaces) = two_ifaces("faults_on_the_vehicle_makers_schemes_are_detected_over_vcan")
-    else {
+    let test = "faults_on_the_vehicle_makers_schemes_are_detected_over_vcan";
+    let Some(ifaces) = two_ifaces(test) else {
         return;
     };
     let (net, map) = network();
@@ -241,7 +251,7 @@ fn faults_on_the_vehicle_makers_schemes_are_detected_over_vcan() {
         "--fault",
         "value:ESP12.YAW_RATE_STAT=1@4+0.3",
     ];
-    let r = run(&ifaces, &scenario, 5.0);
+    let r = run(test, &ifaces, &scenario, 5.0);
     assert!(
         r.sim_err.contains("frames dropped 0, altered"),
         "{}",

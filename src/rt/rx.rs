@@ -1,6 +1,7 @@
 //! The receive loop: a thread of its own per bus that blocks in [`Transport::recv`] and hands
 //! every frame, stamped with its receive time and its bus, to the thread that runs the cycle,
-//! through one bounded queue (so frames of all buses come out in the order they arrived). The
+//! through one bounded queue (each bus's frames in their order, the buses' interleaved as
+//! their threads received them). The
 //! daemon feeds the gateway from it, the real-time simulated vehicle its motors.
 //!
 //! The queue is a bounded `sync_channel`: no allocation per frame, and a full queue drops
@@ -231,8 +232,13 @@ mod tests {
         let got: Vec<(Bus, u8)> = std::iter::from_fn(|| rx.try_next())
             .map(|g| (g.bus, g.frame.data()[0]))
             .collect();
-        let want: Vec<(Bus, u8)> = (0..6u8).map(|i| (Bus(i % 2), i)).collect();
-        assert_eq!(got, want, "each frame with its bus, in arrival order");
+        // Each bus's frames in their order, with their bus (between buses the order is the
+        // receive threads', which a loaded machine may swap).
+        for b in [Bus(0), Bus(1)] {
+            let on: Vec<u8> = got.iter().filter(|g| g.0 == b).map(|g| g.1).collect();
+            let want: Vec<u8> = (0..6u8).filter(|i| Bus(i % 2) == b).collect();
+            assert_eq!(on, want, "{b:?}: {got:?}");
+        }
         assert_eq!(rx.stop().unwrap(), 0);
     }
 }
