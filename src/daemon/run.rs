@@ -97,7 +97,7 @@ pub fn run(
 /// [`run`] on one transport per bus of the gateway's network (`buses[k]` is bus `k`): one
 /// receive thread per bus into one queue, each frame sent on its bus's transport.
 pub fn run_buses(
-    gateway: Gateway,
+    mut gateway: Gateway,
     buses: Vec<Arc<dyn Transport>>,
     opts: DaemonOptions,
 ) -> std::io::Result<DaemonReport> {
@@ -121,6 +121,7 @@ pub fn run_buses(
         );
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
+    gateway.set_trigger_mode(params.trigger);
     let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let cx = CycleCtx {
