@@ -121,6 +121,17 @@ fn bad_dbc() {
     assert_ne!(unprotected, good);
     let p = write(d.path(), "unprotected.dbc", &unprotected);
     assert_refused(&["--dbc", p.to_str().unwrap()], &p, &["IMU", "CHECKSUM"]);
+    // The IMU as a CAN FD frame: `run` opens classic sockets, so it refuses at start and
+    // names the message, instead of a stale IMU from the first cycle.
+    let fd = good
+        .replacen(
+            "BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;",
+            "BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;\nBA_DEF_ BO_ \"VFrameFormat\" ENUM \"StandardCAN\",\"ExtendedCAN\",\"reserved\",\"J1939PG\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"reserved\",\"StandardCAN_FD\",\"ExtendedCAN_FD\";",
+            1,
+        )
+        + "\nBA_ \"VFrameFormat\" BO_ 178 14;\n";
+    let p = write(d.path(), "fd_imu.dbc", &fd);
+    assert_refused(&["--dbc", p.to_str().unwrap()], &p, &["CAN FD", "IMU"]);
     // A file that does not exist.
     let missing = d.path().join("missing.dbc");
     assert_refused(&["--dbc", missing.to_str().unwrap()], &missing, &[]);

@@ -86,6 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
     report_unprotected(&gateway);
+    refuse_can_fd(&gateway)?;
     let mut params = config.gateway.clone();
     if let Some(t) = args.trigger {
         params.trigger = t.into();
@@ -165,6 +166,33 @@ fn bus_list(net: &Network, ifaces: &[String]) -> String {
             .collect::<Vec<_>>()
             .join(", "),
     }
+}
+
+/// Refuse at start a network whose frames the gateway reads or sends as CAN FD: the raw
+/// sockets of [`CanBus`] carry classic frames only, so such an input would never arrive
+/// (stale from the first cycle) and such an output would fail on every send. Better one clear
+/// error now than a FAULT or a `tx_errors` count later.
+fn refuse_can_fd(gateway: &Gateway) -> anyhow::Result<()> {
+    let net = gateway.network();
+    let fd: Vec<String> = (0..net.buses.len())
+        .flat_map(|k| {
+            let bus = Bus(k as u8);
+            gateway
+                .subscriptions(bus)
+                .into_iter()
+                .filter_map(move |(id, ext)| net.message_on(bus, id, ext))
+        })
+        .filter(|&i| net.messages[i].fd)
+        .map(|i| net.messages[i].name.clone())
+        .collect();
+    if fd.is_empty() {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "{}: CAN FD messages the gateway reads or sends ({}), and `tvgw run` opens classic CAN sockets only: give those messages a classic length (at most 8 bytes, no CAN FD frame format) or use the offline tools (simulate, replay, decode), which handle CAN FD",
+        net.source,
+        fd.join(", ")
+    )
 }
 
 /// One raw socket on `iface` for `bus`: kernel filters for exactly what `gateway` subscribes
