@@ -49,21 +49,21 @@ fn drive(mode: TriggerMode, drop_id: Option<(u32, u64)>, duration_s: f64) -> Vec
         .map(|n| net.messages[net.message_by_name(n).unwrap()].id)
         .collect();
     let steps = (duration_s / v.step_s()).round() as u64;
-    let (mut rx, mut tx) = (Vec::<CanFrame>::new(), TxFrames::default());
+    let (mut rx, mut tx) = (Vec::<(Bus, CanFrame)>::new(), TxFrames::default());
     let (mut cycles, mut latest) = (Vec::new(), [0u64; 3]);
     let per_cycle = (P_US as f64 * 1e-6 / v.step_s()).round() as u64;
     for n in 0..=steps {
         let t = v.time_us();
         rx.clear();
         v.emit(&mut rx);
-        for f in &rx {
+        for (bus, f) in &rx {
             if drop_id.is_some_and(|(id, from)| f.raw_id() == id && t >= from) {
                 continue;
             }
             if let Some(k) = set_ids.iter().position(|&id| id == f.raw_id()) {
                 latest[k] = t;
             }
-            gw.on_frame(t, Bus::MAIN, f);
+            gw.on_frame(t, *bus, f);
         }
         let trigger = match mode {
             TriggerMode::Deadline => (n % per_cycle == 0).then_some(Trigger::Deadline),
@@ -72,8 +72,8 @@ fn drive(mode: TriggerMode, drop_id: Option<(u32, u64)>, duration_s: f64) -> Vec
         if let Some(tr) = trigger {
             let r = gw.cycle_by(tr, t, 0, &mut tx);
             assert_eq!(r.trigger, tr);
-            for f in tx.as_slice() {
-                v.on_frame(f);
+            for (bus, f) in tx.iter() {
+                v.on_frame(bus, f);
             }
             cycles.push(Cycle {
                 t_us: t,
