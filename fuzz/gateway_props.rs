@@ -395,7 +395,7 @@ struct Rig {
     quiet_from: u64,
     /// Consecutive cycles with a detectable cross-check failure stored.
     implausible_run: u32,
-    frames: Vec<CanFrame>,
+    frames: Vec<(Bus, CanFrame)>,
     lim: SafetyParams,
     /// [cycles] the longest recovery window of a needed message.
     window: u64,
@@ -532,16 +532,16 @@ impl Rig {
             self.frames.clear();
             self.bus.poll(t as f64 * 1e-6, &readings, &mut self.frames);
             for k in 0..self.frames.len() {
-                let f = self.frames[k];
-                self.deliver(net, t, f);
+                let (bus, f) = self.frames[k];
+                self.deliver(net, t, bus, f);
             }
         }
         self.t_us += CYCLE_US;
     }
 
-    /// One sender's frame at `t` [us], tampered with as planned.
-    fn deliver(&mut self, net: &Network, t: u64, f: CanFrame) {
-        let Some(m) = net.message_index(f.raw_id(), f.is_extended()) else {
+    /// One sender's frame at `t` [us] on `bus`, tampered with as planned.
+    fn deliver(&mut self, net: &Network, t: u64, bus: Bus, f: CanFrame) {
+        let Some(m) = net.message_on(bus, f.raw_id(), f.is_extended()) else {
             return;
         };
         let cycle = self.cycle;
@@ -581,7 +581,7 @@ impl Rig {
         if let Some(b) = bad {
             tr.lost = true;
             tr.refused |= status::FAULT_CRC;
-            self.gw.on_frame(t, Bus::MAIN, &b);
+            self.gw.on_frame(t, bus, &b);
             return;
         }
         // Accepted: the counter rule of the safety concept.
@@ -599,12 +599,12 @@ impl Rig {
         tr.stale = false;
         tr.last_good_us = t;
         tr.stored = carried;
-        self.gw.on_frame(t, Bus::MAIN, &f);
+        self.gw.on_frame(t, bus, &f);
         if tamper == Tamper::Replay {
             let tr = self.track(m);
             tr.score = (tr.score + 1).min(score_max);
             tr.refused |= status::FAULT_COUNTER;
-            self.gw.on_frame(t, Bus::MAIN, &f);
+            self.gw.on_frame(t, bus, &f);
         }
     }
 }

@@ -12,6 +12,7 @@
 //! returns to ACTIVE on the `recovery_cycles`-th good cycle.
 
 use tvgw::can::map::sensor_group;
+use tvgw::can::Bus;
 use tvgw::control::Inputs;
 use tvgw::safety::plausibility::{self, group, Findings};
 use tvgw::safety::rx::{FrameCheck, RxCheck, RxExpect};
@@ -188,7 +189,7 @@ const DT: f64 = 0.005;
 
 fn supervisor(p: &SafetyParams) -> Supervisor {
     let mut own = TxWhitelist::default();
-    own.allow(0x100, false, 8);
+    own.allow(Bus::MAIN, 0x100, false, 8);
     Supervisor::new(p, own)
 }
 
@@ -592,7 +593,7 @@ fn freshness_limit_through_the_gateway() {
     use tvgw::can::{status, Network};
     use tvgw::config::Config;
     use tvgw::control::Mode;
-    use tvgw::gateway::{Bus, Gateway, TxFrames};
+    use tvgw::gateway::{Gateway, TxFrames};
     use tvgw::sim::bus::SensorBus;
     use tvgw::sim::sensors::Readings;
 
@@ -626,13 +627,13 @@ fn freshness_limit_through_the_gateway() {
         for t in (1000..stop_at + 2 * limit + 10_000).step_by(1000) {
             frames.clear();
             bus.poll(t as f64 * 1e-6, &readings, &mut frames);
-            for f in &frames {
-                let m = net.message_index(f.raw_id(), f.is_extended()).unwrap();
+            for (b, f) in &frames {
+                let m = net.message_on(*b, f.raw_id(), f.is_extended()).unwrap();
                 if m == quiet && t >= stop_at {
                     continue;
                 }
                 last = if m == quiet { t } else { last };
-                gw.on_frame(t, Bus::MAIN, f);
+                gw.on_frame(t, *b, f);
             }
             // Probes between this millisecond's frames and the next one's.
             for age in [limit - 1, limit, limit + 1] {
