@@ -28,6 +28,8 @@ enum Command {
     Replay(cli::replay::Args),
     /// The tuning study: every controller and weight set through the lane change and the step steer.
     Sweep(cli::sweep::Args),
+    /// The catalogue of standard handling tests for each controller, nominal and mismatched.
+    Suite(cli::suite::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -40,6 +42,7 @@ fn main() -> std::process::ExitCode {
         Command::Dbc(a) => cli::dbc::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Sweep(a) => cli::sweep::run(a),
+        Command::Suite(a) => cli::suite::run(a),
     };
     match result {
         Ok(code) => code,

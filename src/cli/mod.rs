@@ -8,4 +8,5 @@ pub mod run;
 pub mod scenario;
 pub mod sim_ecu;
 pub mod simulate;
+pub mod suite;
 pub mod sweep;

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+use tvgw::sim::standard::Direction;
 use tvgw::vehicle::VehicleParams;
 
 /// Overrides of a scenario's values and the files some scenarios need.
@@ -30,6 +31,13 @@ pub struct ScenarioArgs {
     /// Path CSV `x_m,y_m` for the preview driver (scenario path).
     #[arg(long, value_name = "FILE")]
     pub path: Option<PathBuf>,
+    /// [deg] steering-wheel amplitude of a catalogue maneuver (sine-with-dwell, fishhook,
+    /// j-turn, iso-step-steer, frequency-sweep; default: the test's multiple of A = 20 deg).
+    #[arg(long)]
+    pub steer_deg: Option<f64>,
+    /// Which way a catalogue maneuver turns first (split-mu: the low-friction side).
+    #[arg(long, value_enum)]
+    pub direction: Option<Direction>,
 }
 
 fn read(path: &Path) -> anyhow::Result<String> {
@@ -54,6 +62,8 @@ impl ScenarioArgs {
             preview_s: self.preview_s,
             steer_profile,
             path,
+            steer_deg: self.steer_deg,
+            direction: self.direction,
         };
         Ok(Scenario::build(name, vehicle, opts)?)
     }

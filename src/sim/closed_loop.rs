@@ -8,6 +8,7 @@
 
 use super::bus::{BusCounters, BusError, SensorBus};
 use super::plant::{Plant, Truth};
+use super::road::FrictionEcu;
 use super::scenario::{Course, LaneScore, Scenario};
 use super::sensors::{DriverControls, Sensors};
 use super::trace::TraceRow;
@@ -80,6 +81,10 @@ pub struct SimVehicle {
     lanes: LaneScore,
     steps: u64,
     driver_every: u64,
+    /// [m] distance the C.G. has travelled (where the surface changes).
+    travelled_m: f64,
+    /// The friction estimator on the bus.
+    friction: FrictionEcu,
 }
 
 impl SimVehicle {
@@ -92,8 +97,10 @@ impl SimVehicle {
         net: &Network,
         map: &SignalMap,
     ) -> Result<Self, BusError> {
-        let p = Plant::new(vehicle, plant, scenario.mu, scenario.speed_mps);
+        let mut p = Plant::new(vehicle, plant, scenario.mu, scenario.speed_mps);
+        p.set_wheel_mu(&scenario.surface.wheel_mu(0.0, p.wheel_x_m()));
         let driver_every = ((DRIVER_UPDATE_S / p.step_s()).round() as u64).max(1);
+        let friction = FrictionEcu::new(scenario.friction_report, p.mu());
         let mut v = Self {
             vehicle: vehicle.clone(),
             plant: p,
@@ -104,6 +111,8 @@ impl SimVehicle {
             lanes: LaneScore::default(),
             steps: 0,
             driver_every,
+            travelled_m: 0.0,
+            friction,
         };
         v.update_driver();
         Ok(v)
@@ -154,9 +163,10 @@ impl SimVehicle {
         let t = self.time_s();
         let need = self.bus.due(t);
         if need != 0 {
-            let r =
-                self.sensors
-                    .read_some(self.plant.truth(), &self.controls, self.plant.mu(), need);
+            let mu = self.friction.update(t, self.plant.mu());
+            let r = self
+                .sensors
+                .read_some(self.plant.truth(), &self.controls, mu, need);
             self.bus.poll(t, &r, out);
         }
     }
@@ -170,6 +180,7 @@ impl SimVehicle {
         let t = self.time_s();
         let dt = self.driver_every as f64 * self.plant.step_s();
         self.controls = self.scenario.driver.update(t, self.plant.truth(), dt);
+        self.controls.driver_torque_nm = self.scenario.pedal.update(t, self.plant.truth(), dt);
     }
 
     /// Advance one plant step: the motors follow their commands, the driver steers.
@@ -177,6 +188,12 @@ impl SimVehicle {
         let cmd = self.bus.torque_commands(self.time_s());
         self.plant.step(&cmd, self.controls.steer_wheel_rad);
         self.steps += 1;
+        self.travelled_m += self.plant.truth().u_mps * self.plant.step_s();
+        let mu = self
+            .scenario
+            .surface
+            .wheel_mu(self.travelled_m, self.plant.wheel_x_m());
+        self.plant.set_wheel_mu(&mu);
         if let Some(course) = &self.scenario.course {
             self.lanes.check(course, &self.vehicle, self.plant.truth());
         }

@@ -22,10 +22,13 @@ pub mod closed_loop;
 pub mod driver;
 pub mod motor;
 pub mod noise;
+pub mod pedal;
 pub mod plant;
 pub mod plot;
+pub mod road;
 pub mod scenario;
 pub mod sensors;
+pub mod standard;
 pub mod study;
 pub mod tire;
 pub mod tire_shape;
@@ -35,6 +38,7 @@ pub use plant::Plant;
 pub use tire::TireParams;
 
 pub mod faults;
+pub mod mismatch;
 
 use serde::{Deserialize, Serialize};
 

@@ -115,7 +115,8 @@ pub struct Plant {
     shape: Shape,
     motor: Motor,
     params: PlantParams,
-    mu: f64,
+    /// [-] road friction under each wheel.
+    mu: [f64; 4],
     state: Vector,
     /// Tire B, C, D, E at this step's loads.
     tires: [TireAtLoad; 4],
@@ -160,7 +161,7 @@ impl Plant {
             shape: Shape::new(&params.tire),
             motor: Motor::from_vehicle(vehicle),
             params: params.clone(),
-            mu,
+            mu: [mu; 4],
             state: [0.0; NX],
             tires: [TireAtLoad::default(); 4],
             truth: Truth::default(),
@@ -181,14 +182,33 @@ impl Plant {
         self.params.step_s
     }
 
-    /// [-] the road's friction coefficient.
+    /// [-] the road's friction coefficient: the mean under the four wheels.
     pub fn mu(&self) -> f64 {
-        self.mu
+        0.25 * self.mu.iter().sum::<f64>()
     }
 
-    /// Change the road's friction (a split or a change of surface), from the next step on.
+    /// [-] the friction under each wheel, FL, FR, RL, RR.
+    pub fn wheel_mu(&self) -> &[f64; 4] {
+        &self.mu
+    }
+
+    /// [m] each wheel's position ahead of the C.G. (negative: behind), FL, FR, RL, RR.
+    pub fn wheel_x_m(&self) -> &[f64; 4] {
+        &self.pos_x
+    }
+
+    /// Change the road's friction under every wheel, from the next step on.
     pub fn set_mu(&mut self, mu: f64) {
-        self.mu = mu;
+        self.set_wheel_mu(&[mu; 4]);
+    }
+
+    /// Change the friction under each wheel (a split or a change of surface), from the next
+    /// step on; nothing to do when it is what the wheels are on already.
+    pub fn set_wheel_mu(&mut self, mu: &[f64; 4]) {
+        if *mu == self.mu {
+            return;
+        }
+        self.mu = *mu;
         self.update_tires(self.truth.ax_mps2, self.truth.ay_mps2);
         self.last_eval = None;
     }
@@ -223,10 +243,9 @@ impl Plant {
             d_long - d_lat_r,
             d_long + d_lat_r,
         ];
-        for ((tire, fz0), dz) in self.tires.iter_mut().zip(self.fz_static).zip(dz) {
-            *tire = self
-                .tire
-                .at_load_with((fz0 + dz).max(0.0), self.mu, self.tire_peak);
+        for (i, dz) in dz.iter().enumerate() {
+            let fz = (self.fz_static[i] + dz).max(0.0);
+            self.tires[i] = self.tire.at_load_with(fz, self.mu[i], self.tire_peak);
         }
     }
 

@@ -12,7 +12,9 @@
 //! * `path`: the preview driver following an `x_m,y_m` CSV path (start at the origin, +x).
 
 use super::driver::{Path, PreviewDriver, PreviewSettings, SteerProfile};
+use super::pedal::Pedal;
 use super::plant::Truth;
+use super::road::{FrictionReport, Surface};
 use super::sensors::DriverControls;
 use super::SimError;
 use crate::vehicle::VehicleParams;
@@ -28,6 +30,26 @@ pub enum ScenarioName {
     Profile,
     /// The preview driver follows `--path FILE`.
     Path,
+    /// FMVSS 126 / UN R140 sine with dwell: 80 km/h, 0.7 Hz, 500 ms dwell (`--steer-deg`, 5A).
+    SineWithDwell,
+    /// FMVSS 126 slowly increasing steer: 80 km/h, 13.5 deg/s (finds A).
+    SlowlyIncreasingSteer,
+    /// NHTSA fishhook: 6.5A at 720 deg/s, 250 ms, -6.5A held 3 s.
+    Fishhook,
+    /// NHTSA J-turn: 8A at 1000 deg/s, held.
+    JTurn,
+    /// ISO 4138 steady-state circular driving: 100 km/h, steering 4 deg/s to 100 deg.
+    SteadyCircle,
+    /// ISO 7401 step steer: 80 km/h, the angle of a 4 m/s2 steady state within 0.1 s.
+    IsoStepSteer,
+    /// ISO 7401 frequency response: a 0.2-2 Hz sweep at 80 km/h.
+    FrequencySweep,
+    /// A friction drop from mu 1.0 to 0.4 in a 0.6 g turn.
+    FrictionDrop,
+    /// Full drive torque from 20 km/h with the left and right wheels on mu 1.0 and 0.3.
+    SplitMu,
+    /// ISO 9816 power-off in a 0.7 g turn of 100 m radius.
+    ThrottleLift,
 }
 
 impl ScenarioName {
@@ -38,6 +60,16 @@ impl ScenarioName {
             ScenarioName::Dlc => "dlc",
             ScenarioName::Profile => "profile",
             ScenarioName::Path => "path",
+            ScenarioName::SineWithDwell => "sine-with-dwell",
+            ScenarioName::SlowlyIncreasingSteer => "slowly-increasing-steer",
+            ScenarioName::Fishhook => "fishhook",
+            ScenarioName::JTurn => "j-turn",
+            ScenarioName::SteadyCircle => "steady-circle",
+            ScenarioName::IsoStepSteer => "iso-step-steer",
+            ScenarioName::FrequencySweep => "frequency-sweep",
+            ScenarioName::FrictionDrop => "friction-drop",
+            ScenarioName::SplitMu => "split-mu",
+            ScenarioName::ThrottleLift => "throttle-lift",
         }
     }
 }
@@ -57,6 +89,10 @@ pub struct ScenarioOptions {
     pub steer_profile: Option<SteerProfile>,
     /// The path (`path`).
     pub path: Option<Path>,
+    /// [deg] steering-wheel amplitude of a catalogue maneuver.
+    pub steer_deg: Option<f64>,
+    /// Which way a catalogue maneuver turns first.
+    pub direction: Option<super::standard::Direction>,
 }
 
 /// One rectangular gate of a lane-change course: every wheel must stay inside it while the
@@ -224,6 +260,14 @@ pub enum Driver {
     Profile(SteerProfile),
     /// Path following with preview, no pedal.
     Preview(PreviewDriver),
+    /// Path following until `hold_from_s`, then the steering wheel held where it is (ISO 9816
+    /// holds it through the power-off).
+    PreviewThenHold {
+        /// The driver until the hold.
+        driver: PreviewDriver,
+        /// [s] when the wheel is held.
+        hold_from_s: f64,
+    },
 }
 
 impl Driver {
@@ -234,6 +278,17 @@ impl Driver {
             Driver::Preview(d) => {
                 d.update(truth, dt_s);
                 d.steer()
+            }
+            Driver::PreviewThenHold {
+                driver,
+                hold_from_s,
+            } => {
+                if t_s < *hold_from_s {
+                    driver.update(truth, dt_s);
+                    driver.steer()
+                } else {
+                    (driver.steer().0, 0.0)
+                }
             }
         };
         DriverControls {
@@ -248,7 +303,7 @@ impl Driver {
     pub fn path(&self) -> Option<&Path> {
         match self {
             Driver::Profile(_) => None,
-            Driver::Preview(d) => Some(d.path()),
+            Driver::Preview(d) | Driver::PreviewThenHold { driver: d, .. } => Some(d.path()),
         }
     }
 }
@@ -268,6 +323,13 @@ pub struct Scenario {
     pub driver: Driver,
     /// The cones, when the scenario has any.
     pub course: Option<Course>,
+    /// The road under the wheels (`mu` everywhere unless a test says otherwise).
+    pub surface: Surface,
+    /// The driver's pedal (coasting unless a test says otherwise).
+    pub pedal: Pedal,
+    /// What the friction estimator reports on the bus (the truth unless a test or a
+    /// mismatch says otherwise).
+    pub friction_report: FrictionReport,
 }
 
 /// [m] where the double lane change's first gate begins.
@@ -315,11 +377,14 @@ impl Scenario {
         v: &VehicleParams,
         opts: ScenarioOptions,
     ) -> Result<Scenario, SimError> {
+        if let Some(s) = super::standard::build(name, v, &opts)? {
+            return Ok(s);
+        }
         let (speed_kph, mu, duration_s) = match name {
             ScenarioName::StepSteer => (80.0, 0.9, 8.0),
             // Duration: filled in below from the speed (the whole course plus 2 s).
             ScenarioName::Dlc => (95.0, 0.75, f64::NAN),
-            ScenarioName::Profile | ScenarioName::Path => (80.0, 0.9, 10.0),
+            _ => (80.0, 0.9, 10.0),
         };
         let speed_kph = opts.speed_kph.unwrap_or(speed_kph);
         let mu = opts.mu.unwrap_or(mu);
@@ -367,6 +432,8 @@ impl Scenario {
                 v,
                 preview,
             )),
+            // Built by `standard::build` above.
+            _ => return Err(missing("a catalogue maneuver's own settings")),
         };
         Ok(Scenario {
             name,
@@ -375,6 +442,9 @@ impl Scenario {
             duration_s,
             driver,
             course,
+            surface: Surface::Uniform(mu),
+            pedal: Pedal::coast(),
+            friction_report: FrictionReport::Truth,
         })
     }
 }

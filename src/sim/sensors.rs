@@ -75,15 +75,16 @@ impl Sensors {
 
     /// Read every sensor once. `mu` is what the friction estimator reports.
     pub fn read(&mut self, truth: &Truth, driver: &DriverControls, mu: f64) -> Readings {
-        self.read_some(truth, driver, mu, group::ALL)
+        self.read_some(truth, driver, Some(mu), group::ALL)
     }
 
     /// Read the sensors of the groups in `need` ([`group`] bits); the other fields are zero.
+    /// `mu` is what the friction estimator reports, `None` when it reports nothing valid.
     pub fn read_some(
         &mut self,
         truth: &Truth,
         driver: &DriverControls,
-        mu: f64,
+        mu: Option<f64>,
         need: u32,
     ) -> Readings {
         let n = &self.noise;
@@ -112,8 +113,8 @@ impl Sensors {
             out.brake_pressed = driver.brake_pressed;
         }
         if need & group::FRICTION != 0 {
-            out.mu = mu;
-            out.mu_valid = true;
+            out.mu = mu.unwrap_or(0.0);
+            out.mu_valid = mu.is_some();
         }
         if need & group::WHEEL_SPEEDS != 0 {
             for i in 0..4 {
