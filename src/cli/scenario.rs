@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
+use tvgw::sim::road::FrictionReport;
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 use tvgw::sim::standard::Direction;
 use tvgw::vehicle::VehicleParams;
@@ -38,6 +39,21 @@ pub struct ScenarioArgs {
     /// Which way a catalogue maneuver turns first (split-mu: the low-friction side).
     #[arg(long, value_enum)]
     pub direction: Option<Direction>,
+    /// What the friction estimator reports on ROAD_FRICTION instead of the road's friction:
+    /// a value, or `missing` (FRICTION_VALID 0).
+    #[arg(long, value_name = "MU|missing")]
+    pub mu_reported: Option<String>,
+}
+
+/// `0.9` or `missing` as a friction report.
+fn friction_report(text: &str) -> anyhow::Result<FrictionReport> {
+    if text == "missing" {
+        return Ok(FrictionReport::Missing);
+    }
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 1.5 => Ok(FrictionReport::Fixed(v)),
+        _ => anyhow::bail!("--mu-reported {text}: expected a friction in (0, 1.5] or `missing`"),
+    }
 }
 
 fn read(path: &Path) -> anyhow::Result<String> {
@@ -65,6 +81,10 @@ impl ScenarioArgs {
             steer_deg: self.steer_deg,
             direction: self.direction,
         };
-        Ok(Scenario::build(name, vehicle, opts)?)
+        let mut s = Scenario::build(name, vehicle, opts)?;
+        if let Some(t) = &self.mu_reported {
+            s.friction_report = friction_report(t)?;
+        }
+        Ok(s)
     }
 }

@@ -7,6 +7,7 @@ use nalgebra::{Vector3, Vector4};
 use super::allocation::{nonpredictive_df, Weights};
 use super::block_solver::BlockTridiagonal;
 use super::coupled::{CoupledMpc, CycleData};
+use super::envelope::{linear_sideslip, Envelope, Motion};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
@@ -50,6 +51,8 @@ pub struct Controller {
     system: BlockTridiagonal<4>,
     /// The coupled MPC's workspace (boxed once at construction: it is large).
     coupled: Box<CoupledMpc>,
+    /// The stability envelope on r_d (beyond the paper).
+    envelope: Envelope,
     /// [s] motor time constant (the coupled MPC's free prediction).
     motor_tau_s: f64,
     status: ControllerStatus,
@@ -93,6 +96,7 @@ impl Controller {
             prediction: Prediction::default(),
             system: BlockTridiagonal::default(),
             coupled: Box::default(),
+            envelope: Envelope::default(),
             motor_tau_s: vehicle.motor_time_constant_s,
             status: ControllerStatus::default(),
             initialised: false,
@@ -130,6 +134,11 @@ impl Controller {
         &self.coupled
     }
 
+    /// The stability envelope and what it did in the last cycle.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
@@ -139,6 +148,7 @@ impl Controller {
     /// is the even split (rate limits still apply from the last request sent).
     pub fn reset(&mut self) {
         self.estimator.reset();
+        self.envelope.reset();
         self.df_prev = Vector4::zeros();
         self.coupled.clear_plan();
         if self.initialised {
@@ -202,6 +212,35 @@ impl Controller {
             g.understeer_rad_per_mps2,
             est.mu,
         );
+        // The sensors as they are: the estimator's bias also takes up its tire model's error,
+        // and the envelope must not lean on that model (biases of a healthy IMU stay inside
+        // `envelope_bias_rate_radps`).
+        let ay = inputs.ay_mps2;
+        let motion = Motion {
+            u_mps: est.u_mps,
+            r_radps: est.yaw_rate_radps,
+            ay_mps2: ay,
+            du_dt_mps2: inputs.ax_mps2 + est.v_mps * est.yaw_rate_radps,
+            beta_est_rad: est.beta_rad,
+            beta_lin_rad: linear_sideslip(
+                g.mass_kg,
+                g.lf_m,
+                g.lr_m,
+                g.cornering_stiffness_npr[2] + g.cornering_stiffness_npr[3],
+                ay,
+                est.u_mps.abs().max(1.0),
+            ),
+            reach_radps: self.params.envelope_moment_share
+                * est.mu.min(est.mu_shown + self.params.envelope_mu_margin)
+                * g.weight_n()
+                * g.half_track_m
+                / self.params.yaw_gain.max(1.0),
+        };
+        let r_d = if self.mode == Mode::Off {
+            r_d
+        } else {
+            self.envelope.limit(&self.params, r_d, &motion, dt)
+        };
         let gz_ref = yaw_moment_demand(self.params.yaw_gain, r_d, est.yaw_rate_radps);
         let cg = g.cg_forces(est.delta_rad, &est.fx_n, &est.fy_n);
         let targets = Targets {

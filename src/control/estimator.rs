@@ -73,6 +73,9 @@ pub struct Estimate {
     pub mu: f64,
     /// Whether `mu` came from the bus (true) or the configured default (false).
     pub mu_from_bus: bool,
+    /// [-] the friction the car has shown lately (peak |(a_x, a_y)| / g, decaying): a lower
+    /// bound of the road's that no bus value can raise.
+    pub mu_shown: f64,
     /// [-] tire utilisation rho^2 of Eq 6 per wheel.
     pub rho2: [f64; 4],
     /// [-] largest rho^2 (Eq 20).
@@ -132,11 +135,11 @@ impl FrictionObserver {
     /// The friction in use: the given one, raised to what the filtered, bias-corrected
     /// accelerations `a` [m/s2] have shown.
     fn update(&mut self, p: &ControllerParams, mu_given: f64, a: (f64, f64), dt: f64) -> f64 {
+        let mu_now = a.0.hypot(a.1) / (p.mu_y_scale * G);
+        self.mu_shown = mu_now.max(self.mu_shown - p.friction_shown_decay_per_s * dt);
         if !p.friction_observer {
             return mu_given;
         }
-        let mu_now = a.0.hypot(a.1) / (p.mu_y_scale * G);
-        self.mu_shown = mu_now.max(self.mu_shown - p.friction_shown_decay_per_s * dt);
         mu_given.max(self.mu_shown).clamp(0.05, 1.5)
     }
 }
@@ -416,6 +419,7 @@ impl Estimator {
             wheel_slip,
             mu,
             mu_from_bus: matches!(inp.mu, Some(m) if m.is_finite()),
+            mu_shown: self.friction.mu_shown,
             rho2: rho,
             rho2_max: rho.iter().copied().fold(0.0, f64::max),
         };

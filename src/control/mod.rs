@@ -9,6 +9,7 @@
 //! * [`model`]: double-track geometry, Eq 16 and Af (Eq 3);
 //! * [`estimator`]: u, v, Fz, Fx, Fy, mu, rho^2 from the bus signals;
 //! * [`reference`]: desired yaw rate (Eq 18) and yaw moment demand (Eq 17);
+//! * [`envelope`]: beyond the paper, the sideslip phase-plane bound on the reference;
 //! * [`allocation`]: rho^2, WF and the non-predictive closed form (Eq 5-8);
 //! * [`prediction`]: the MPC's prediction model (Eq 11-16);
 //! * [`mpc`]: Eq 10 / Eq 19 assembled and solved;
@@ -32,6 +33,7 @@ pub mod allocation;
 pub mod block_solver;
 pub mod controller;
 pub mod coupled;
+pub mod envelope;
 pub mod estimator;
 pub mod model;
 pub mod mpc;

@@ -117,6 +117,33 @@ pub struct ControllerParams {
     /// [Nm] the cut per unit of slip beyond `slip_limit`, from the wheel's reported torque.
     /// Default 5000 (at 0.3 slip, 500 Nm below what the wheel is given).
     pub slip_torque_gain_nm: f64,
+    /// Beyond the paper: the stability envelope on the yaw-rate reference (yaw-control modes;
+    /// `control::envelope`, docs/stability.md): r_d is held inside the band
+    /// |beta' + c1 beta| <= c1 beta_max of the phase plane, measured from the sensors, so that
+    /// no friction value lets the controller push the car into a slide. Default on; off in
+    /// `--preset paper`.
+    pub envelope: bool,
+    /// [rad/s] c2 of the envelope: the sideslip rate it allows at the linear car's steady
+    /// sideslip (a turn-in, a lane change; the passive car's step steer reaches 4 deg/s).
+    pub envelope_beta_rate_radps: f64,
+    /// [rad] how much more sideslip than the linear car's steady sideslip at the same
+    /// lateral acceleration the envelope lets the car settle at (dbeta = c2 / c1).
+    pub envelope_beta_margin_rad: f64,
+    /// [s] washout of the envelope's kinematic sideslip (the integral of a_y / u - r): how
+    /// long a slide the sensors show is remembered, and what bounds the drift of their
+    /// biases (1 deg/s of yaw-rate bias: 1 deg of sideslip per second of washout).
+    pub envelope_washout_s: f64,
+    /// [rad/s] the sideslip rate sensor biases could show (a 1 deg/s yaw-rate bias, a
+    /// 0.3 m/s2 lateral one at 20 m/s): the kinematic sideslip washes out only inside it.
+    pub envelope_bias_rate_radps: f64,
+    /// [-] the envelope keeps r_d within reach of r: |P (r_d - r)| at most this share of the
+    /// yaw moment the four tires give by their longitudinal forces alone, mu m g w / 2 (with
+    /// the friction in use), so that a large error does not ask the motors for torque no
+    /// tire can transmit (the wheels spin, the wheel-speed cross-check trips).
+    pub envelope_moment_share: f64,
+    /// [-] the friction of that reach is the one in use, but never more than the friction
+    /// the car has shown plus this margin: a bus value that reads high cannot widen it.
+    pub envelope_mu_margin: f64,
 }
 
 impl Default for ControllerParams {
@@ -143,8 +170,15 @@ impl Default for ControllerParams {
             friction_observer: true,
             friction_shown_decay_per_s: 0.2,
             slip_control: true,
-            slip_limit: 0.2,
-            slip_torque_gain_nm: 5000.0,
+            slip_limit: 0.08,
+            slip_torque_gain_nm: 10_000.0,
+            envelope: true,
+            envelope_beta_rate_radps: 6f64.to_radians(),
+            envelope_beta_margin_rad: 2f64.to_radians(),
+            envelope_washout_s: 1.0,
+            envelope_bias_rate_radps: 0.5f64.to_radians(),
+            envelope_moment_share: 1.0,
+            envelope_mu_margin: 0.2,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
             coupled_penalty_gain: 1.0,
@@ -199,6 +233,13 @@ impl Preset {
         p.coupled_penalty_exponent = src.coupled_penalty_exponent;
         p.coupled_smoothness_weight = src.coupled_smoothness_weight;
         p.coupled_motor_lag = src.coupled_motor_lag;
+        p.envelope = src.envelope;
+        p.envelope_beta_rate_radps = src.envelope_beta_rate_radps;
+        p.envelope_beta_margin_rad = src.envelope_beta_margin_rad;
+        p.envelope_washout_s = src.envelope_washout_s;
+        p.envelope_bias_rate_radps = src.envelope_bias_rate_radps;
+        p.envelope_moment_share = src.envelope_moment_share;
+        p.envelope_mu_margin = src.envelope_mu_margin;
     }
 }
 
@@ -220,6 +261,7 @@ impl ControllerParams {
             coupled_penalty_gain: 0.006,
             coupled_penalty_exponent: 6,
             coupled_smoothness_weight: 80.0,
+            envelope: false,
             ..Self::default()
         }
     }
@@ -302,6 +344,24 @@ impl ControllerParams {
             ),
             ("controller.slip_limit", self.slip_limit),
             ("controller.slip_torque_gain_nm", self.slip_torque_gain_nm),
+            (
+                "controller.envelope_beta_rate_radps",
+                self.envelope_beta_rate_radps,
+            ),
+            (
+                "controller.envelope_beta_margin_rad",
+                self.envelope_beta_margin_rad,
+            ),
+            ("controller.envelope_washout_s", self.envelope_washout_s),
+            (
+                "controller.envelope_bias_rate_radps",
+                self.envelope_bias_rate_radps,
+            ),
+            (
+                "controller.envelope_moment_share",
+                self.envelope_moment_share,
+            ),
+            ("controller.envelope_mu_margin", self.envelope_mu_margin),
         ];
         for (field, value) in positive {
             require_positive(field, value)?;

@@ -49,7 +49,7 @@ use crate::can::Network;
 use crate::config::Config;
 use crate::control::{Controller, Inputs, Mode, Outputs};
 use crate::safety::guard::{violation, Guard, TxWhitelist};
-use crate::safety::plausibility::{self, group, PlausibilityLimits};
+use crate::safety::plausibility::{self, group, PlausibilityLimits, WheelHistory};
 use crate::safety::rx::{RxCheck, RxExpect, RxLimits};
 use crate::safety::state::{State, Supervisor, SupervisorInput};
 use crate::safety::SafetyParams;
@@ -136,6 +136,8 @@ pub struct Gateway {
     rx_limits: RxLimits,
     plausibility: PlausibilityLimits,
     debounce_cycles: u32,
+    /// The wheel speeds of the motor status message's last period (its cross-check).
+    wheel_history: WheelHistory,
     wheel_radius_m: f64,
     /// [s] nominal control period (the first torque request message's cycle time).
     period_s: f64,
@@ -292,7 +294,13 @@ impl Gateway {
             .map(|ms| f64::from(ms) / 1000.0)
             .unwrap_or(0.005);
 
+        // The motor speeds' message period in cycles, plus the cycle a frame may wait.
+        let motor_period_s = sources[Input::MotorSpeedFl.index()]
+            .map_or(period_s, |src| slots[src.slot].check.expect().period_s);
+        let history = ((motor_period_s / period_s).ceil() as usize).saturating_add(1);
+
         Ok(Gateway {
+            wheel_history: WheelHistory::new(history),
             controller: Controller::new(&config.vehicle, &config.controller, mode),
             supervisor: Supervisor::new(sp.recovery_cycles, sp.correction_fade_s),
             guard: Guard::new(sp.guard_limits()),
@@ -368,7 +376,9 @@ impl Gateway {
 
         // 2. Inputs, ranges, cross-checks (only on groups whose messages are valid).
         let mut inputs = self.assemble(dt);
-        let findings = plausibility::check(&inputs, &self.plausibility);
+        let band = self.wheel_history.band(&inputs.wheel_speed_radps);
+        self.wheel_history.push(&inputs.wheel_speed_radps);
+        let findings = plausibility::check_aged(&inputs, &self.plausibility, &band);
         let range_groups = input_groups_of_findings(findings.range) & !invalid_groups;
         let implausible_groups = input_groups_of_findings(findings.implausible) & !invalid_groups;
         if implausible_groups & input_group::NEEDED != 0 {

@@ -7,7 +7,11 @@
 //!   `wheel_spread_abs_mps + wheel_spread_rel * mean` (slip in traction and braking, and the
 //!   track-width difference in a turn, stay well inside);
 //! * wheel speeds against motor speeds (in-wheel motors turn with their wheel): the two are
-//!   independent measurements of the same vehicle speed;
+//!   independent measurements of the same vehicle speed. The motor status comes at a slower
+//!   cycle than the wheel speeds (20 ms against 5 ms on tvgw's network), so the motor speed
+//!   is compared with every wheel speed of the motor message's last period
+//!   ([`WheelHistory`]): a wheel that spins up or locks within that time is not a sensor
+//!   fault;
 //! * yaw rate against a_y / u: in a steady turn r = a_y / u; the difference is the sideslip
 //!   rate d(beta)/dt, small unless the vehicle spins. Checked above a minimum speed only.
 //! * friction: a valid estimate lies in (0, mu_max].
@@ -141,9 +145,68 @@ pub fn wheel_spread_limit_mps(v_mps: f64, lim: &PlausibilityLimits) -> f64 {
     lim.wheel_spread_abs_mps + lim.wheel_spread_rel * v_mps.abs()
 }
 
+/// The wheel speeds of the last few cycles: the band each wheel's speed spanned over the
+/// motor message's period, which its (older) motor speed must lie in. Fixed size,
+/// allocation-free.
+#[derive(Clone, Copy, Debug)]
+pub struct WheelHistory {
+    samples: [[f64; 4]; WheelHistory::MAX],
+    next: usize,
+    filled: usize,
+    window: usize,
+}
+
+impl WheelHistory {
+    /// The most cycles kept.
+    pub const MAX: usize = 8;
+
+    /// A history over `window` cycles (1..=[`WheelHistory::MAX`]).
+    pub fn new(window: usize) -> Self {
+        Self {
+            samples: [[0.0; 4]; Self::MAX],
+            next: 0,
+            filled: 0,
+            window: window.clamp(1, Self::MAX),
+        }
+    }
+
+    /// This cycle's wheel speeds [rad/s].
+    pub fn push(&mut self, w: &[f64; 4]) {
+        self.samples[self.next] = *w;
+        self.next = (self.next + 1) % Self::MAX;
+        self.filled = (self.filled + 1).min(Self::MAX);
+    }
+
+    /// [rad/s] per wheel, the lowest and highest speed of the window (the latest only when
+    /// nothing was pushed yet: then each band is `w`).
+    pub fn band(&self, w: &[f64; 4]) -> [[f64; 2]; 4] {
+        let mut b = w.map(|x| [x, x]);
+        for k in 0..self.window.min(self.filled) {
+            let s = &self.samples[(self.next + Self::MAX - 1 - k) % Self::MAX];
+            for i in 0..4 {
+                b[i][0] = b[i][0].min(s[i]);
+                b[i][1] = b[i][1].max(s[i]);
+            }
+        }
+        b
+    }
+}
+
 /// Cross-checks between sensors, on inputs that passed the range checks of the groups they
 /// use (a group already out of range is not cross-checked again).
 pub fn check_consistency(i: &Inputs, lim: &PlausibilityLimits, range_bad: u32) -> u32 {
+    let band = i.wheel_speed_radps.map(|w| [w, w]);
+    check_consistency_aged(i, lim, range_bad, &band)
+}
+
+/// [`check_consistency`] with each motor speed checked against the band its wheel's speed
+/// spanned over the motor message's period (`wheel_band` [rad/s], from [`WheelHistory`]).
+pub fn check_consistency_aged(
+    i: &Inputs,
+    lim: &PlausibilityLimits,
+    range_bad: u32,
+    wheel_band: &[[f64; 2]; 4],
+) -> u32 {
     let mut bad = 0;
     let r = lim.wheel_radius_m;
     if range_bad & group::WHEEL_SPEED == 0 {
@@ -155,11 +218,12 @@ pub fn check_consistency(i: &Inputs, lim: &PlausibilityLimits, range_bad: u32) -
             bad |= group::WHEEL_SPEED;
         }
         if range_bad & group::MOTOR_SPEED == 0 {
+            let tol = lim.motor_wheel_speed_tol_radps;
             let off = i
                 .motor_speed_radps
                 .iter()
-                .zip(i.wheel_speed_radps.iter())
-                .any(|(m, w)| (m - w).abs() > lim.motor_wheel_speed_tol_radps);
+                .zip(wheel_band.iter())
+                .any(|(m, b)| !(*m >= b[0] - tol && *m <= b[1] + tol));
             if off {
                 bad |= group::WHEEL_SPEED | group::MOTOR_SPEED;
             }
@@ -184,10 +248,45 @@ pub fn check(i: &Inputs, lim: &PlausibilityLimits) -> Findings {
     }
 }
 
+/// [`check`] with the motor speeds checked against the wheel speeds' recent band.
+pub fn check_aged(i: &Inputs, lim: &PlausibilityLimits, wheel_band: &[[f64; 2]; 4]) -> Findings {
+    let range = check_ranges(i, lim);
+    Findings {
+        range,
+        implausible: check_consistency_aged(i, lim, range, wheel_band),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::safety::SafetyParams;
+
+    #[test]
+    fn a_motor_speed_as_old_as_its_message_is_checked_against_the_wheels_recent_speeds() {
+        let lim = lim();
+        // A wheel spinning up by 4 rad/s per 5 ms cycle: the 20 ms old motor speed is 16
+        // rad/s behind the latest wheel speed, but inside the band of the last 5 cycles.
+        let mut h = WheelHistory::new(5);
+        let mut i = nominal();
+        let w0 = i.wheel_speed_radps[0];
+        for k in 0..5 {
+            i.wheel_speed_radps[0] = w0 + 4.0 * k as f64;
+            h.push(&i.wheel_speed_radps);
+        }
+        i.motor_speed_radps[0] = w0;
+        let band = h.band(&i.wheel_speed_radps);
+        assert_eq!(band[0], [w0, w0 + 16.0]);
+        let bad = |f: &Findings| f.implausible & group::MOTOR_SPEED != 0;
+        assert!(!bad(&check_aged(&i, &lim, &band)));
+        // Without the history (the latest wheel speed only), the check trips ...
+        assert!(bad(&check(&i, &lim)));
+        // ... and a motor speed outside every recent wheel speed trips it with the history.
+        i.motor_speed_radps[0] = w0 - lim.motor_wheel_speed_tol_radps - 0.1;
+        assert!(bad(&check_aged(&i, &lim, &band)));
+        i.motor_speed_radps[0] = 0.0;
+        assert!(bad(&check_aged(&i, &lim, &band)));
+    }
 
     fn lim() -> PlausibilityLimits {
         SafetyParams::default().plausibility_limits(0.35)

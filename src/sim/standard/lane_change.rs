@@ -155,6 +155,10 @@ pub fn run_stability(bench: &Bench) -> Result<Vec<Run>, StandardError> {
             run.metrics.push(("speed_kph", v));
             run.metrics
                 .push(("in_lanes", f64::from(u8::from(passed(&r.summary)))));
+            run.metrics.push((
+                "rms_yaw_err_degps",
+                r.summary.rms_yaw_err_radps.to_degrees(),
+            ));
             Ok(run)
         })
         .collect()

@@ -53,6 +53,7 @@ pub mod split_mu;
 pub mod steady_circle;
 pub mod step_steer;
 pub mod suite;
+pub mod sweep;
 pub mod throttle_lift;
 
 pub use scenarios::{build, Direction};

@@ -77,6 +77,11 @@ fn bound_text(b: Option<Bound>, unit: &str, row: &Row) -> String {
     }
 }
 
+/// Text for a Markdown table cell: a `|` (as in |beta|) would end the cell.
+fn cell_text(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
 fn num(x: f64) -> String {
     if !x.is_finite() {
         "-".into()
@@ -109,7 +114,7 @@ pub fn criteria_table(v: &VehicleRuns, entrants: &[Entrant]) -> String {
             "| {} | {} | {} | {} |",
             row.test.name(),
             row.group,
-            row.criterion,
+            cell_text(row.criterion),
             bound_text(b, row.unit, &row)
         );
         for runs in &v.entrants {
@@ -133,7 +138,7 @@ fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
         .collect();
     let mut s = String::new();
     let mut line = |label: &str, bound: &str, cells: Vec<String>| {
-        let _ = write!(s, "| all | every run | {label} | {bound} |");
+        let _ = write!(s, "| all | every run | {} | {bound} |", cell_text(label));
         for c in cells {
             let _ = write!(s, " {c} |");
         }
@@ -285,7 +290,7 @@ pub fn write_runs_csv<W: std::io::Write>(
                     .collect();
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{},{:.3},\"{}\",\"{}\"",
+                    "{},{},{},\"{}\",\"{}\",{},{},{:.3},\"{}\",\"{}\"",
                     v.mismatch.name,
                     e.name(),
                     r.test.name(),
@@ -329,10 +334,12 @@ mod tests {
             Entrant {
                 mode: Mode::Off,
                 weights: table4(),
+                envelope: None,
             },
             Entrant {
                 mode: Mode::MpcCoupled,
                 weights: table4(),
+                envelope: None,
             },
         ];
         let t = criteria_table(&v, &entrants);

@@ -16,21 +16,43 @@ use crate::sim::study::{mode_name, Weights};
 /// [rad] how much more peak sideslip than the passive car a controller may show in any run.
 pub const BETA_EXCESS_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
 
-/// One controller of a suite: a mode and its weights.
+/// The stability envelope's settings an entrant runs with (`None`: off).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvelopeTuning {
+    /// [rad] `controller.envelope_beta_margin_rad`.
+    pub margin_rad: f64,
+    /// [rad/s] `controller.envelope_beta_rate_radps`.
+    pub rate_radps: f64,
+}
+
+impl EnvelopeTuning {
+    /// The settings of `p` (`None` when its envelope is off).
+    pub fn of(p: &crate::control::ControllerParams) -> Option<Self> {
+        p.envelope.then_some(Self {
+            margin_rad: p.envelope_beta_margin_rad,
+            rate_radps: p.envelope_beta_rate_radps,
+        })
+    }
+}
+
+/// One controller of a suite: a mode, its weights and its envelope.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Entrant {
     /// The low-level controller.
     pub mode: Mode,
     /// Its weights (see [`Weights::apply`]).
     pub weights: Weights,
+    /// Its stability envelope (`None`: off).
+    pub envelope: Option<EnvelopeTuning>,
 }
 
 impl Entrant {
-    /// `mode` with the weights `config` gives it.
+    /// `mode` with the weights and the envelope `config` gives it.
     pub fn of(mode: Mode, config: &Config) -> Self {
         Self {
             mode,
             weights: Weights::of(mode, &config.controller),
+            envelope: EnvelopeTuning::of(&config.controller),
         }
     }
 
@@ -38,7 +60,32 @@ impl Entrant {
     pub fn config(&self, base: &Config) -> Config {
         let mut c = base.clone();
         self.weights.apply(self.mode, &mut c.controller);
+        c.controller.envelope = self.envelope.is_some();
+        if let Some(e) = self.envelope {
+            c.controller.envelope_beta_margin_rad = e.margin_rad;
+            c.controller.envelope_beta_rate_radps = e.rate_radps;
+        }
         c
+    }
+
+    /// A short label: the mode, its weights, its envelope.
+    pub fn label(&self) -> String {
+        let base = crate::sim::study::Candidate {
+            mode: self.mode,
+            weights: self.weights,
+        }
+        .label();
+        if self.mode == Mode::Off {
+            return base;
+        }
+        match self.envelope {
+            None => format!("{base} envelope off"),
+            Some(e) => format!(
+                "{base} dbeta={:.1} c2={:.0}",
+                e.margin_rad.to_degrees(),
+                e.rate_radps.to_degrees()
+            ),
+        }
     }
 
     /// The mode's name.
@@ -114,6 +161,8 @@ pub struct Verdict {
     pub unstable_where_passive_stable: usize,
     /// Unstable runs where a Table 4 controller was stable.
     pub unstable_where_table4_stable: usize,
+    /// Unstable runs where the passive car or a Table 4 controller was stable.
+    pub unstable_where_either_stable: usize,
     /// Runs whose peak |beta| exceeds the passive car's by more than [`BETA_EXCESS_RAD`].
     pub beta_above_passive: usize,
     /// [rad] the largest excess of peak |beta| over the passive car's.
@@ -125,7 +174,7 @@ pub struct Verdict {
 impl Verdict {
     /// Out of the running: it spins where the passive car or a Table 4 controller does not.
     pub fn disqualified(&self) -> bool {
-        self.unstable_where_passive_stable > 0 || self.unstable_where_table4_stable > 0
+        self.unstable_where_either_stable > 0
     }
 }
 
@@ -148,6 +197,7 @@ pub fn verdict(runs: &[Run], passive: &[Run], table4: &[&[Run]]) -> Verdict {
                 .iter()
                 .any(|set| find(set, &r.key).is_some_and(|i| set[i].stable));
             v.unstable_where_table4_stable += usize::from(t4);
+            v.unstable_where_either_stable += usize::from(t4 || p.is_some_and(|p| p.stable));
         }
         if let Some(p) = p {
             if r.test == Test::LaneChange {
@@ -208,6 +258,7 @@ mod tests {
         assert_eq!(v.unstable, 2);
         assert_eq!(v.unstable_where_passive_stable, 1);
         assert_eq!(v.unstable_where_table4_stable, 2);
+        assert_eq!(v.unstable_where_either_stable, 2);
         assert_eq!(v.beta_above_passive, 2);
         assert_eq!(v.worst_beta_key, "c");
         assert!((v.worst_beta_excess_rad.to_degrees() - 11.0).abs() < 1e-9);
