@@ -7,7 +7,6 @@ use anyhow::Context;
 use tvgw::sim::driver::{Path as DrivePath, SteerProfile};
 use tvgw::sim::road::FrictionReport;
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
-use tvgw::sim::standard::Direction;
 use tvgw::vehicle::VehicleParams;
 
 /// Overrides of a scenario's values and the files some scenarios need.
@@ -38,7 +37,7 @@ pub struct ScenarioArgs {
     pub steer_deg: Option<f64>,
     /// Which way a catalogue maneuver turns first (split-mu: the low-friction side).
     #[arg(long, value_enum)]
-    pub direction: Option<Direction>,
+    pub direction: Option<super::args::DirectionArg>,
     /// What the friction estimator reports on ROAD_FRICTION instead of the road's friction:
     /// a value, or `missing` (FRICTION_VALID 0).
     #[arg(long, value_name = "MU|missing")]
@@ -79,7 +78,7 @@ impl ScenarioArgs {
             steer_profile,
             path,
             steer_deg: self.steer_deg,
-            direction: self.direction,
+            direction: self.direction.map(Into::into),
         };
         let mut s = Scenario::build(name, vehicle, opts)?;
         if let Some(t) = &self.mu_reported {

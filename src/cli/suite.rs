@@ -27,7 +27,7 @@ pub struct Args {
         value_delimiter = ',',
         default_value = "off,nonpredictive,mpc,mpc-coupled"
     )]
-    pub controllers: Vec<Mode>,
+    pub controllers: Vec<super::args::ModeArg>,
     /// Only the nominal vehicle, not the model-mismatch set.
     #[arg(long)]
     pub nominal_only: bool,
@@ -45,7 +45,7 @@ pub struct Args {
     pub config: Option<PathBuf>,
     /// Controller tuning: `paper` or `tuned` over the configuration's values.
     #[arg(long, value_enum)]
-    pub preset: Option<Preset>,
+    pub preset: Option<super::args::PresetArg>,
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -57,12 +57,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut config = Config::load(args.config.as_deref())?;
     if let Some(p) = args.preset {
-        p.apply(&mut config.controller);
+        Preset::from(p).apply(&mut config.controller);
     }
     let net = Network::embedded();
     let map = SignalMap::embedded(&net)?;
     let mut entrants: Vec<Entrant> = vec![Entrant::of(Mode::Off, &config)];
-    for &m in &args.controllers {
+    for m in args.controllers.iter().map(|&m| Mode::from(m)) {
         if m != Mode::Off {
             entrants.push(Entrant::of(m, &config));
         }

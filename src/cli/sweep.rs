@@ -48,7 +48,7 @@ pub struct Args {
     pub config: Option<PathBuf>,
     /// Controller tuning the quick grid starts from: `paper` or `tuned`.
     #[arg(long, value_enum)]
-    pub preset: Option<Preset>,
+    pub preset: Option<super::args::PresetArg>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -57,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut config = Config::load(args.config.as_deref())?;
     if let Some(p) = args.preset {
-        p.apply(&mut config.controller);
+        Preset::from(p).apply(&mut config.controller);
     }
     let net = Network::embedded();
     let map = SignalMap::embedded(&net)?;

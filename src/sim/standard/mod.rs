@@ -38,7 +38,7 @@ use crate::can::map::SignalMap;
 use crate::can::Network;
 use crate::config::Config;
 use crate::control::Mode;
-use crate::pipeline::Gateway;
+use crate::gateway::{Gateway, GatewayError};
 use crate::vehicle::{VehicleParams, G};
 
 pub mod figure;
@@ -260,7 +260,7 @@ pub enum StandardError {
     Bus(#[from] super::bus::BusError),
     /// The gateway refused the configuration.
     #[error(transparent)]
-    Pipeline(#[from] crate::pipeline::PipelineError),
+    Gateway(#[from] GatewayError),
 }
 
 /// One controller on one vehicle: the gateway's configuration (what the controller believes)
@@ -298,7 +298,12 @@ impl Bench<'_> {
             scenario.friction_report = f;
         }
         let vehicle = SimVehicle::new(&self.vehicle, &self.plant, scenario, self.net, self.map)?;
-        let mut gw = Gateway::new(self.config, self.net.clone(), self.map.clone(), self.mode)?;
+        let mut gw = Gateway::new(
+            &self.config.core(),
+            self.net.clone(),
+            self.map.clone(),
+            self.mode,
+        )?;
         Ok(closed_loop::run(vehicle, &mut gw))
     }
 }

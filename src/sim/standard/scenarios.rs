@@ -9,7 +9,7 @@ use crate::sim::SimError;
 use crate::vehicle::VehicleParams;
 
 /// Which way a maneuver turns first.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Direction {
     /// Left (counterclockwise) first.
     #[default]

@@ -11,7 +11,7 @@ use crate::can::Network;
 use crate::config::Config;
 use crate::control::Mode;
 use crate::sim::mismatch::Mismatch;
-use crate::sim::study::{mode_name, Weights};
+use crate::sim::study::Weights;
 
 /// [rad] how much more peak sideslip than the passive car a controller may show in any run.
 pub const BETA_EXCESS_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
@@ -90,7 +90,7 @@ impl Entrant {
 
     /// The mode's name.
     pub fn name(&self) -> &'static str {
-        mode_name(self.mode)
+        self.mode.name()
     }
 }
 

@@ -1,4 +1,4 @@
-//! What the pipeline counted: per received message and per kind, for logs and statistics.
+//! What the gateway counted: per received message and per kind, for logs and statistics.
 //! Plain integers, updated in place (no allocation per frame or cycle).
 
 use crate::safety::guard::GuardCounters;
@@ -56,12 +56,13 @@ impl MessageCounters {
     }
 }
 
-/// Everything the pipeline counts.
+/// Everything the gateway counts.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
     /// Frames handed to `on_frame`.
     pub frames: u64,
-    /// Frames whose identifier is not in the DBC (e.g. a flood of unrelated IDs).
+    /// Frames whose identifier is not in the DBC (e.g. a flood of unrelated IDs), or that came
+    /// on a bus the network does not have.
     pub unknown_id: u64,
     /// Frames of DBC messages the map does not use.
     pub unsubscribed: u64,
