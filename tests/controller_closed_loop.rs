@@ -364,7 +364,9 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
             err < share * off_err,
             "{mode:?}: {err} vs passive {off_err}"
         );
-        assert!(run.rms_yaw_err < 0.03, "{mode:?}");
+        // (Table 4's slow P with the stability envelope on: 0.037 rad/s for the paper's
+        // modes, whose reference the envelope holds near a_y / u + c2 in the turn-in.)
+        assert!(run.rms_yaw_err < 0.04, "{mode:?}: {}", run.rms_yaw_err);
         assert!(run.peak_beta < 3f64.to_radians(), "{mode:?}");
         // Torque vectoring redistributes: the sum stays at the driver's zero.
         assert!(run.max_sum_err < 1e-6, "{mode:?}: sum {}", run.max_sum_err);

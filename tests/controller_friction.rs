@@ -75,7 +75,16 @@ fn a_missing_friction_value_is_safe_at_the_low_default() {
     let fast = lane_change(55.0, Some(MISSING), |_| {});
     assert!(deg(fast.peak_abs_beta_rad) < 5.0, "{}", fast.line());
     // A dry-road default (0.9) would be the value that reads high: the reference asks for
-    // a yaw rate the road cannot give and, past the limit, the car spins.
-    let dry = lane_change(55.0, Some(MISSING), |c| c.controller.default_mu = 0.9);
-    assert!(deg(dry.peak_abs_beta_rad) > 20.0, "{}", dry.line());
+    // a yaw rate the road cannot give and, past the limit and without the stability
+    // envelope, the car spins; the envelope keeps it to the sideslip of the low default.
+    let dry = |envelope: bool| {
+        lane_change(55.0, Some(MISSING), |c| {
+            c.controller.default_mu = 0.9;
+            c.controller.envelope = envelope;
+        })
+    };
+    let without = dry(false);
+    assert!(deg(without.peak_abs_beta_rad) > 20.0, "{}", without.line());
+    let with = dry(true);
+    assert!(deg(with.peak_abs_beta_rad) < 2.0, "{}", with.line());
 }

@@ -41,9 +41,11 @@ fn golden_log_replays_to_the_frames_the_daemon_sent() {
         .args([
             "replay",
             GOLDEN,
-            // The controller tools/record-golden runs.
+            // The controller and the settings tools/record-golden runs.
             "--controller",
             "mpc-coupled",
+            "--config",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/step_steer.toml"),
             "-o",
             out_path.to_str().unwrap(),
             "--check",

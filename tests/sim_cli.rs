@@ -35,8 +35,10 @@ fn compare_writes_one_trace_per_controller_and_a_figure() {
         plot.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    assert_eq!(out.lines().count(), 3, "{out}");
-    for m in ["off", "nonpredictive", "mpc"] {
+    // Every mode, the default (mpc-coupled) included.
+    assert_eq!(out.lines().count(), 4, "{out}");
+    assert!(out.contains("step-steer mpc-coupled: "), "{out}");
+    for m in ["off", "nonpredictive", "mpc", "mpc-coupled"] {
         let text = std::fs::read_to_string(dir.path().join(format!("step-{m}.csv"))).unwrap();
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();

@@ -27,6 +27,14 @@ fn bench() -> Bench {
     }
 }
 
+/// The bench of the paper's controllers: the paper exactly, without the stability envelope
+/// (`ControllerParams::paper()`).
+fn paper_bench() -> Bench {
+    let mut b = bench();
+    b.params.core.controller.envelope = false;
+    b
+}
+
 fn tuned(mode: Mode) -> Candidate {
     Candidate {
         mode,
@@ -67,13 +75,15 @@ fn describe(r: &RunRow) -> String {
     format!("preview {} s: {}", r.preview_s, r.summary.line())
 }
 
-/// mu 0.75: the coupled MPC passes at 60 km/h (its limit in the study); neither paper
-/// controller passes at 55 km/h with any of the driver's attempts (their limit is 50).
+/// mu 0.75: the coupled MPC passes at 55 km/h (with the stability envelope its ISO 3888-2
+/// limit by bisection is 57 km/h; 60 without it); neither paper controller passes at
+/// 55 km/h with any of the driver's attempts (their limit is 50).
 #[test]
 fn coupled_passes_faster_than_the_paper_controllers_at_mu_075() {
     let b = bench();
-    let c = dlc(&b, tuned(Mode::MpcCoupled), 60.0, 0.75, &all_previews());
-    assert!(c.passed(), "mpc-coupled at 60 km/h: {}", describe(&c));
+    let c = dlc(&b, tuned(Mode::MpcCoupled), 55.0, 0.75, &all_previews());
+    assert!(c.passed(), "mpc-coupled at 55 km/h: {}", describe(&c));
+    let b = paper_bench();
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
         let r = dlc(&b, paper(mode), 55.0, 0.75, &all_previews());
         assert!(!r.passed(), "{mode:?} at 55 km/h passed: {}", describe(&r));
@@ -87,6 +97,7 @@ fn coupled_passes_faster_than_the_paper_controllers_at_mu_05() {
     let b = bench();
     let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.5, &all_previews());
     assert!(c.passed(), "mpc-coupled at 50 km/h: {}", describe(&c));
+    let b = paper_bench();
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
         let r = dlc(&b, paper(mode), 45.0, 0.5, &all_previews());
         assert!(!r.passed(), "{mode:?} at 45 km/h passed: {}", describe(&r));
@@ -101,8 +112,9 @@ fn coupled_uses_less_of_the_tires_at_mu_075() {
     let b = bench();
     let c = dlc(&b, tuned(Mode::MpcCoupled), 50.0, 0.75, &[0.7]);
     assert!(c.passed(), "mpc-coupled: {}", describe(&c));
+    let pb = paper_bench();
     for mode in [Mode::Nonpredictive, Mode::Mpc] {
-        let r = dlc(&b, paper(mode), 50.0, 0.75, &[0.7]);
+        let r = dlc(&pb, paper(mode), 50.0, 0.75, &[0.7]);
         assert!(r.passed(), "{mode:?}: {}", describe(&r));
         assert!(
             c.summary.peak_rho2_max < r.summary.peak_rho2_max,

@@ -11,8 +11,11 @@ use anyhow::Context;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::{self, Config};
+use tvgw::control::envelope::EnvelopeReport;
 use tvgw::control::{Mode, Preset};
-use tvgw::sim::closed_loop::{self, LoopParams, RunResult};
+use tvgw::gateway::Gateway;
+use tvgw::sim::closed_loop::{self, LoopParams, RunResult, SimVehicle};
+use tvgw::sim::envelope_plot::{self, EnvelopeRun};
 use tvgw::sim::plot::{self, FigureFormat, PlotRun};
 use tvgw::sim::scenario::Scenario;
 use tvgw::sim::trace;
@@ -28,7 +31,7 @@ pub struct Args {
     /// The low-level controller (default: the preset's, mpc-coupled for `tuned`).
     #[arg(long, value_enum)]
     pub controller: Option<ModeArg>,
-    /// Run off, nonpredictive and mpc and overlay them.
+    /// Run every controller (off, nonpredictive, mpc, mpc-coupled) and overlay them.
     #[arg(long)]
     pub compare: bool,
     /// Overrides, files and outputs (boxed: keeps the subcommand enum small).
@@ -53,12 +56,16 @@ pub struct Options {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Write the trace CSV here (with --compare: one file per controller, `-off`,
-    /// `-nonpredictive`, `-mpc` before the extension).
+    /// `-nonpredictive`, `-mpc`, `-mpc-coupled` before the extension).
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,
     /// Draw the figures here (.svg or .png).
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
+    /// Draw where the stability envelope acted here (.svg or .png): the sideslip phase plane
+    /// with the band, and the reference against time.
+    #[arg(long, value_name = "FILE")]
+    pub envelope_plot: Option<PathBuf>,
     /// DBC file (default: the embedded dbc/tvgw.dbc).
     #[arg(long, value_name = "FILE")]
     pub dbc: Option<PathBuf>,
@@ -106,31 +113,41 @@ fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
 }
 
 /// One closed-loop run of `s` with controller `mode`: the gateway the daemon runs on the
-/// simulated vehicle.
-fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<RunResult> {
-    Ok(closed_loop::simulate(
-        &s.params,
+/// simulated vehicle; with the envelope's report of each cycle.
+fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<(RunResult, Vec<EnvelopeReport>)> {
+    let p = &s.params;
+    let vehicle = SimVehicle::new(
+        &p.core.vehicle,
+        &p.plant,
         s.scenario.clone(),
         &s.net,
         &s.map,
-        mode,
-    )?)
+    )?;
+    let mut gw = Gateway::new(&p.core, s.net.clone(), s.map.clone(), mode)?;
+    let mut reports = Vec::new();
+    let r = closed_loop::run_with(vehicle, &mut gw, |gw| {
+        reports.push(*gw.controller().envelope().report());
+    });
+    Ok((r, reports))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A figure format we cannot write is an error before minutes of simulation, not after.
-    if let Some(p) = &args.opts.plot {
+    for p in [&args.opts.plot, &args.opts.envelope_plot]
+        .into_iter()
+        .flatten()
+    {
         FigureFormat::of(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     let s = setup(args.scenario, &args.opts)?;
     let modes: Vec<Mode> = if args.compare {
-        vec![Mode::Off, Mode::Nonpredictive, Mode::Mpc]
+        Mode::ALL.to_vec()
     } else {
         vec![mode_of(args.controller, args.opts.preset)]
     };
     let mut runs = Vec::new();
     for &mode in &modes {
-        let r = run_one(&s, mode)?;
+        let (r, reports) = run_one(&s, mode)?;
         if let Some(path) = &args.opts.trace {
             let path = if args.compare {
                 with_suffix(path, mode.name())
@@ -148,24 +165,43 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             mode.name(),
             r.summary.line()
         );
-        runs.push((mode, r));
+        runs.push((mode, r, reports));
     }
+    let conditions = format!(
+        "{} at {:.0} km/h, mu {:.2}",
+        s.scenario.name.as_str(),
+        s.scenario.speed_mps * 3.6,
+        s.scenario.mu
+    );
     if let Some(path) = &args.opts.plot {
         let plot_runs: Vec<PlotRun> = runs
             .iter()
-            .map(|(m, r)| PlotRun {
+            .map(|(m, r, _)| PlotRun {
                 label: m.name(),
                 rows: &r.rows,
             })
             .collect();
-        let title = format!(
-            "{} at {:.0} km/h, mu {:.2}",
-            s.scenario.name.as_str(),
-            s.scenario.speed_mps * 3.6,
-            s.scenario.mu
-        );
-        let course = runs.first().and_then(|(_, r)| r.course.as_ref());
-        plot::draw(path, &title, &plot_runs, course, s.scenario.driver.path())
+        let course = runs.first().and_then(|(_, r, _)| r.course.as_ref());
+        plot::draw(
+            path,
+            &conditions,
+            &plot_runs,
+            course,
+            s.scenario.driver.path(),
+        )
+        .with_context(|| format!("{}: cannot draw", path.display()))?;
+    }
+    if let Some(path) = &args.opts.envelope_plot {
+        let env_runs: Vec<EnvelopeRun> = runs
+            .iter()
+            .map(|(m, r, e)| EnvelopeRun {
+                label: m.name(),
+                rows: &r.rows,
+                reports: e,
+            })
+            .collect();
+        let title = format!("Stability envelope: {conditions}");
+        envelope_plot::draw(path, &title, &s.params.core.controller, &env_runs)
             .with_context(|| format!("{}: cannot draw", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)

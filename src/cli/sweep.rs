@@ -104,33 +104,45 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
     if let (Some(p), Some(b)) = (&args.plot, best) {
-        let nominal = &results[0];
-        let paper = |mode: Mode| {
-            grid.iter()
-                .position(|e| e.mode == mode && e.weights == table4() && e.envelope.is_none())
-        };
-        let picks: Vec<usize> = [
-            Some(0),
-            paper(Mode::Nonpredictive),
-            paper(Mode::Mpc),
-            Some(b),
-        ]
-        .into_iter()
-        .flatten()
-        .collect();
-        let shown: Vec<Entrant> = picks.iter().map(|&i| grid[i]).collect();
-        let sub = VehicleRuns {
-            mismatch: nominal.mismatch,
-            passive: nominal.passive.clone(),
-            entrants: picks.iter().map(|&i| nominal.entrants[i].clone()).collect(),
-        };
-        figure::draw(
-            p,
-            &format!("Best weight set: {}", grid[b].label()),
-            &sub,
-            &shown,
-        )
-        .with_context(|| format!("{}: cannot draw", p.display()))?;
+        draw_best(p, &results, &grid, b)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The catalogue's figure of the best weight set `b` against the passive car and the paper's
+/// controllers at Table 4, on the nominal vehicle.
+fn draw_best(
+    p: &std::path::Path,
+    results: &[VehicleRuns],
+    grid: &[Entrant],
+    b: usize,
+) -> anyhow::Result<()> {
+    let nominal = &results[0];
+    let paper = |mode: Mode| {
+        grid.iter()
+            .position(|e| e.mode == mode && e.weights == table4() && e.envelope.is_none())
+    };
+    let picks: Vec<usize> = [
+        Some(0),
+        paper(Mode::Nonpredictive),
+        paper(Mode::Mpc),
+        Some(b),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let shown: Vec<Entrant> = picks.iter().map(|&i| grid[i]).collect();
+    let sub = VehicleRuns {
+        mismatch: nominal.mismatch,
+        passive: nominal.passive.clone(),
+        entrants: picks.iter().map(|&i| nominal.entrants[i].clone()).collect(),
+    };
+    figure::draw(
+        p,
+        &format!("Best weight set: {}", grid[b].label()),
+        &sub,
+        &shown,
+    )
+    .with_context(|| format!("{}: cannot draw", p.display()))?;
+    Ok(())
 }

@@ -263,6 +263,7 @@ impl Controller {
     /// What the stability envelope reads from the sensors and the estimate.
     fn motion(&self, est: &Estimate, inputs: &Inputs) -> Motion {
         let g = self.geom;
+        let mu_reach = est.mu.min(est.mu_shown + self.params.envelope_mu_margin);
         // The sensors as they are: the estimator's bias also takes up its tire model's error,
         // and the envelope must not lean on that model (biases of a healthy IMU stay inside
         // `envelope_bias_rate_radps`).
@@ -272,6 +273,7 @@ impl Controller {
             r_radps: est.yaw_rate_radps,
             ay_mps2: ay,
             du_dt_mps2: inputs.ax_mps2 + est.v_mps * est.yaw_rate_radps,
+            delta_rad: est.delta_rad,
             beta_est_rad: est.beta_rad,
             beta_lin_rad: linear_sideslip(
                 g.mass_kg,
@@ -282,10 +284,11 @@ impl Controller {
                 est.u_mps.abs().max(1.0),
             ),
             reach_radps: self.params.envelope_moment_share
-                * est.mu.min(est.mu_shown + self.params.envelope_mu_margin)
+                * mu_reach
                 * g.weight_n()
                 * g.half_track_m
                 / self.params.yaw_gain.max(1.0),
+            mu_reach,
         }
     }
 

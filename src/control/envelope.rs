@@ -27,11 +27,12 @@
 //!   past it, the clamped reference is below (above) the yaw rate and Eq 17 turns the error
 //!   into a moment that takes yaw out of the slide.
 //!
-//! beta is the larger in magnitude of the estimator's (a tire model with the friction it is
-//! told) and the integral of the measured beta', which washes out only while |beta'|
-//! (low-passed over 0.25 s) is within what sensor biases could show: a bias cannot build up
-//! a sideslip, and a slide the estimator misses because the friction reads high is
-//! integrated whole.
+//! beta is a complementary filter: the integral of the measured beta' (less the offset the
+//! sensors show while the car goes straight, where beta' is zero), pulled towards the
+//! estimator's sideslip (a tire model with the friction it is told) only while |beta'|
+//! (low-passed over 0.25 s) is within what sensor biases could show. A slide the estimator
+//! misses because the friction reads high is integrated whole; in a steady state the
+//! estimate takes over, so that what is left of a bias cannot build up a sideslip.
 //!
 //! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
@@ -45,6 +46,15 @@ use super::params::ControllerParams;
 
 /// [s] time constant of the low-pass on the sideslip rate that decides the washout.
 const RATE_FILTER_S: f64 = 0.25;
+/// [m/s2], [rad/s] the car goes straight: |a_y| and |r| below these (a healthy IMU's biases,
+/// 0.3 m/s2 and 1 deg/s, stay inside).
+const STRAIGHT_AY_MPS2: f64 = 0.5;
+/// See [`STRAIGHT_AY_MPS2`].
+const STRAIGHT_R_RADPS: f64 = 0.03;
+/// [rad] and the road wheels straight (0.2 deg, 3 deg at the steering wheel).
+const STRAIGHT_DELTA_RAD: f64 = 0.0035;
+/// [s] time constant of the straight-ahead bias learning.
+const BIAS_LEARN_S: f64 = 0.5;
 
 /// The envelope's state: the kinematic sideslip.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -54,6 +64,8 @@ pub struct Envelope {
     /// [rad/s] the sideslip rate, low-passed (what the washout decision reads: a bias is
     /// steady, the sensors' noise is not).
     rate_lp_radps: f64,
+    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight.
+    rate_bias_radps: f64,
     /// What the last cycle did.
     last: EnvelopeReport,
 }
@@ -86,12 +98,16 @@ pub struct Motion {
     pub ay_mps2: f64,
     /// [m/s2] the forward speed's rate du/dt = a_x + v r.
     pub du_dt_mps2: f64,
+    /// [rad] the road-wheel angle.
+    pub delta_rad: f64,
     /// [rad] the estimator's sideslip.
     pub beta_est_rad: f64,
     /// [rad] the linear car's steady sideslip at `ay_mps2` ([`linear_sideslip`]).
     pub beta_lin_rad: f64,
     /// [rad/s] how far from the yaw rate the reference may lie (infinite: no bound).
     pub reach_radps: f64,
+    /// [-] the friction the car has shown plus a margin (at most the one in use).
+    pub mu_reach: f64,
 }
 
 /// [rad] the steady-state sideslip of the linear bicycle model at lateral acceleration
@@ -100,6 +116,33 @@ pub struct Motion {
 pub fn linear_sideslip(mass_kg: f64, lf_m: f64, lr_m: f64, rear_npr: f64, ay: f64, u: f64) -> f64 {
     let l = lf_m + lr_m;
     (lr_m / (u * u) - mass_kg * lf_m / (l * rear_npr)) * ay
+}
+
+/// [rad/s] how fast the sideslip may move away from the linear car's, for a sideslip `e`
+/// [rad] already that far on the same side (negative: the other side): c2 while it is on the
+/// other side, shrinking to zero at the margin `dbeta`, and past the margin a recovery
+/// demand of `c1` per radian of excess (negative: the sideslip must come back).
+pub fn allowance(e: f64, c2: f64, dbeta: f64, c1: f64) -> f64 {
+    if e >= 0.0 {
+        c2
+    } else if e > -dbeta {
+        c2 * (1.0 + e / dbeta)
+    } else {
+        c1 * (e + dbeta)
+    }
+}
+
+/// The band [`lower`, `upper`] kept within `reach` of the yaw rate `r`; where the band lies
+/// beyond it, its near edge.
+fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
+    let (lo_r, hi_r) = (r - reach, r + reach);
+    if upper < lo_r {
+        (lo_r, lo_r)
+    } else if lower > hi_r {
+        (hi_r, hi_r)
+    } else {
+        (lower.max(lo_r), upper.min(hi_r))
+    }
 }
 
 impl Envelope {
@@ -124,32 +167,65 @@ impl Envelope {
             return r_d;
         }
         // beta' = v' / u - v u' / u^2 with v' = a_y - u r (small angles).
-        let rate = m.ay_mps2 / m.u_mps - m.r_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
+        let raw = m.ay_mps2 / m.u_mps - m.r_radps;
+        // Straight ahead the true rate is zero: what the sensors show then is their bias.
+        let straight = m.ay_mps2.abs() < STRAIGHT_AY_MPS2
+            && m.r_radps.abs() < STRAIGHT_R_RADPS
+            && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
+        if straight {
+            self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+        }
+        let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
         self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
         let leak = if self.rate_lp_radps.abs() <= p.envelope_bias_rate_radps {
             washout
         } else {
             0.0
         };
-        self.beta_kin_rad = self.beta_kin_rad * (1.0 - leak) + dt * rate;
-        let beta = if self.beta_kin_rad.abs() > m.beta_est_rad.abs() {
-            self.beta_kin_rad
-        } else {
-            m.beta_est_rad
+        // A complementary filter: the kinematic rate integrated, pulled towards the
+        // estimator's sideslip only while the car is in a steady state.
+        self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        let beta = self.beta_kin_rad;
+        // The sideslip rate the tires can make, and take back, scales with the friction the
+        // car has shown (plus a margin, capped at the dry road's).
+        let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
+        let allow = |e: f64| {
+            allowance(
+                e,
+                c2,
+                p.envelope_beta_margin_rad,
+                p.envelope_beta_gain_per_s,
+            )
         };
-        let half = p.envelope_beta_rate_radps;
-        let c1 = half / p.envelope_beta_margin_rad;
-        let centre = m.ay_mps2 / m.u_mps + c1 * (beta - m.beta_lin_rad);
-        let (mut lower, mut upper) = (centre - half, centre + half);
-        // Within reach of r; where the sideslip band lies beyond it, its near edge.
-        let (lo_r, hi_r) = (m.r_radps - m.reach_radps, m.r_radps + m.reach_radps);
-        if upper < lo_r {
-            (lower, upper) = (lo_r, lo_r);
-        } else if lower > hi_r {
-            (lower, upper) = (hi_r, hi_r);
-        } else {
-            (lower, upper) = (lower.max(lo_r), upper.min(hi_r));
+        let e = beta - m.beta_lin_rad;
+        let kinematic = m.ay_mps2 / m.u_mps;
+        // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
+        let mut upper = kinematic + allow(e);
+        let mut lower = kinematic - allow(-e);
+        if lower > upper {
+            // Past the margin the recovery demand wins over the push allowance.
+            if e > 0.0 {
+                upper = lower;
+            } else {
+                lower = upper;
+            }
         }
+        // While the car slides outward past the linear car's sideslip (beta' beyond what a
+        // bias shows, in the turn's sense), no reference asks for more yaw than it has.
+        let turn = m.ay_mps2.signum();
+        let sliding = self.rate_lp_radps * turn < -p.envelope_bias_rate_radps
+            && (beta - m.beta_lin_rad) * turn < 0.0;
+        if sliding && p.envelope_no_push_while_sliding {
+            if turn > 0.0 {
+                upper = upper.min(m.r_radps);
+            } else {
+                lower = lower.max(m.r_radps);
+            }
+            if lower > upper {
+                (lower, upper) = (upper, upper);
+            }
+        }
+        let (lower, upper) = within_reach(lower, upper, m.r_radps, m.reach_radps);
         let out = r_d.clamp(lower, upper);
         self.last = EnvelopeReport {
             beta_rad: beta,
@@ -184,9 +260,11 @@ mod tests {
             r_radps: r,
             ay_mps2: ay,
             du_dt_mps2: 0.0,
+            delta_rad: 0.05,
             beta_est_rad: beta,
             beta_lin_rad: beta_lin,
             reach_radps: f64::INFINITY,
+            mu_reach: 1.0,
         }
     }
 
@@ -201,37 +279,74 @@ mod tests {
         assert_eq!(linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, -4.0, 20.0), -b);
     }
 
+    /// `n` cycles of `m` (the complementary filter settles on a steady motion).
+    fn settle(e: &mut Envelope, p: &ControllerParams, m: &Motion, n: usize) {
+        for _ in 0..n {
+            e.limit(p, m.r_radps, m, 0.005);
+        }
+    }
+
+    #[test]
+    fn allowance_by_hand() {
+        // c2 2 deg/s, dbeta 1 deg, c1 2 1/s.
+        let (c2, db, c1) = (2.0 * DEG, 1.0 * DEG, 2.0);
+        assert_eq!(allowance(0.5 * DEG, c2, db, c1), c2);
+        assert_eq!(allowance(0.0, c2, db, c1), c2);
+        assert!((allowance(-0.5 * DEG, c2, db, c1) - 1.0 * DEG).abs() < 1e-15);
+        assert!(allowance(-DEG, c2, db, c1).abs() < 1e-15);
+        // 2 deg past the margin: 2 * (-1 deg) per second back.
+        assert!((allowance(-2.0 * DEG, c2, db, c1) + 2.0 * DEG).abs() < 1e-15);
+    }
+
     #[test]
     fn inside_the_band_the_reference_passes() {
         let p = params();
         let mut e = Envelope::default();
-        // Steady left turn at the linear car's sideslip: the band is a_y / u +- 2 deg/s.
+        // Steady left turn at the linear car's sideslip: once the filter has settled on it,
+        // the band is a_y / u +- c2 (2 deg/s).
         let m = motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
         assert_eq!(e.limit(&p, 0.21, &m, 0.005), 0.21);
         let rep = *e.report();
         assert!(!rep.active);
-        assert!((rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-12);
-        assert!((rep.lower_radps - (0.2 - 2.0 * DEG)).abs() < 1e-12);
+        assert!((rep.beta_rad + 2.0 * DEG).abs() < 1e-5, "{rep:?}");
+        assert!(
+            (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
+            "{rep:?}"
+        );
+        assert!(
+            (rep.lower_radps - (0.2 - 2.0 * DEG)).abs() < 1e-5,
+            "{rep:?}"
+        );
     }
 
     #[test]
     fn past_the_linear_cars_sideslip_the_reference_is_below_the_yaw_rate() {
         let p = params();
+        // Oversteer in a left turn, settled: beta -6 deg where the linear car runs at -2,
+        // 3 deg past the margin; upper = a_y / u + c1 (-3 deg) = 0.2 - 6 deg: a clockwise
+        // demand below the yaw rate.
         let mut e = Envelope::default();
-        // Oversteer in a left turn: beta -6 deg where the linear car runs at -2.
-        let m = motion(0.3, 4.0, -6.0 * DEG, -2.0 * DEG);
+        let m = motion(0.2, 4.0, -6.0 * DEG, -2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
         let r = e.limit(&p, 0.3, &m, 0.005);
-        // upper = 0.2 + 2 (-4 deg) + 2 deg: a clockwise demand.
-        assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-9, "{r}");
+        assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
         assert!(r < m.r_radps && e.report().active);
         // Mirror image: a right turn.
-        let m = motion(-0.3, -4.0, 6.0 * DEG, 2.0 * DEG);
+        let mut e = Envelope::default();
+        let m = motion(-0.2, -4.0, 6.0 * DEG, 2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
         let r = e.limit(&p, -0.3, &m, 0.005);
-        assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-6, "{r}");
-        // Understeer (less sideslip than the linear car): room to rotate the car.
+        assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
+        // Less sideslip than the linear car, 1 deg past the margin: the band is symmetric and
+        // asks the car to rotate towards it, r_d = a_y / u + c1 (1 deg) = a_y / u + c2 here,
+        // whatever the reference asked.
         let mut u = Envelope::default();
-        let m = motion(0.15, 4.0, 0.0, -2.0 * DEG);
-        assert_eq!(u.limit(&p, 0.25, &m, 0.005), 0.25);
+        let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
+        settle(&mut u, &p, &m, 2000);
+        for r_d in [0.15, 0.23, 0.3] {
+            assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
+        }
     }
 
     #[test]
@@ -244,7 +359,11 @@ mod tests {
         for _ in 0..100 {
             e.limit(&p, 0.3, &m, 0.005);
         }
-        assert!((e.report().beta_rad + 0.05).abs() < 1e-9);
+        assert!(
+            (e.report().beta_rad + 0.05).abs() < 1e-4,
+            "{:?}",
+            e.report()
+        );
         assert!(e.report().active);
         // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T.
         let mut b = Envelope::default();
@@ -263,6 +382,42 @@ mod tests {
         assert_eq!(e.limit(&p, 0.3, &slow, 0.005), 0.3);
         e.reset();
         assert_eq!(e.report(), &EnvelopeReport::default());
+    }
+
+    #[test]
+    fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
+        let p = params();
+        let mut e = Envelope::default();
+        // Straight ahead with a yaw-rate bias of 0.3 deg/s: the sensors show beta' = -0.3
+        // deg/s; learnt as their offset, the rate the envelope reads goes to zero.
+        let straight = Motion {
+            delta_rad: 0.0,
+            ..motion(0.3 * DEG, 0.0, 0.0, 0.0)
+        };
+        settle(&mut e, &p, &straight, 1000);
+        assert!(e.report().beta_rate_radps.abs() < 1e-6, "{:?}", e.report());
+        // A left turn in which the car slides outward past the linear car's sideslip
+        // (beta' -0.02 rad/s for 0.3 s): no reference above the yaw rate it has.
+        let mut s = Envelope::default();
+        let m = motion(0.22, 4.0, 0.0, 0.0);
+        for _ in 0..60 {
+            s.limit(&p, 0.35, &m, 0.005);
+        }
+        assert!((s.limit(&p, 0.35, &m, 0.005) - m.r_radps).abs() < 1e-12);
+        let off = ControllerParams {
+            envelope_no_push_while_sliding: false,
+            ..p.clone()
+        };
+        let mut t = Envelope::default();
+        for _ in 0..60 {
+            t.limit(&off, 0.35, &m, 0.005);
+        }
+        // Without that rule, early in the slide the band still allows a push.
+        assert!(
+            t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
+            "{:?}",
+            t.report()
+        );
     }
 
     #[test]

@@ -127,8 +127,12 @@ pub struct ControllerParams {
     /// sideslip (a turn-in, a lane change; the passive car's step steer reaches 4 deg/s).
     pub envelope_beta_rate_radps: f64,
     /// [rad] how much more sideslip than the linear car's steady sideslip at the same
-    /// lateral acceleration the envelope lets the car settle at (dbeta = c2 / c1).
+    /// lateral acceleration the envelope lets the car build (dbeta): at the margin the
+    /// allowed sideslip rate is zero.
     pub envelope_beta_margin_rad: f64,
+    /// [1/s] c1 of the envelope: past the margin, the sideslip rate demanded back per radian
+    /// of excess.
+    pub envelope_beta_gain_per_s: f64,
     /// [s] washout of the envelope's kinematic sideslip (the integral of a_y / u - r): how
     /// long a slide the sensors show is remembered, and what bounds the drift of their
     /// biases (1 deg/s of yaw-rate bias: 1 deg of sideslip per second of washout).
@@ -144,6 +148,9 @@ pub struct ControllerParams {
     /// [-] the friction of that reach is the one in use, but never more than the friction
     /// the car has shown plus this margin: a bus value that reads high cannot widen it.
     pub envelope_mu_margin: f64,
+    /// While the car slides outward past the linear car's sideslip, the envelope asks for no
+    /// more yaw than the car has.
+    pub envelope_no_push_while_sliding: bool,
 }
 
 impl Default for ControllerParams {
@@ -174,14 +181,16 @@ impl Default for ControllerParams {
             slip_torque_gain_nm: 10_000.0,
             envelope: true,
             envelope_beta_rate_radps: 6f64.to_radians(),
-            envelope_beta_margin_rad: 2f64.to_radians(),
-            envelope_washout_s: 1.0,
+            envelope_beta_margin_rad: 1f64.to_radians(),
+            envelope_beta_gain_per_s: 2.0,
+            envelope_washout_s: 3.0,
             envelope_bias_rate_radps: 0.5f64.to_radians(),
             envelope_moment_share: 1.0,
             envelope_mu_margin: 0.2,
+            envelope_no_push_while_sliding: true,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
-            coupled_penalty_gain: 1.0,
+            coupled_penalty_gain: 0.006,
             coupled_penalty_exponent: 12,
             coupled_smoothness_weight: 0.0,
             coupled_motor_lag: true,
@@ -236,10 +245,12 @@ impl Preset {
         p.envelope = src.envelope;
         p.envelope_beta_rate_radps = src.envelope_beta_rate_radps;
         p.envelope_beta_margin_rad = src.envelope_beta_margin_rad;
+        p.envelope_beta_gain_per_s = src.envelope_beta_gain_per_s;
         p.envelope_washout_s = src.envelope_washout_s;
         p.envelope_bias_rate_radps = src.envelope_bias_rate_radps;
         p.envelope_moment_share = src.envelope_moment_share;
         p.envelope_mu_margin = src.envelope_mu_margin;
+        p.envelope_no_push_while_sliding = src.envelope_no_push_while_sliding;
     }
 }
 
@@ -362,6 +373,10 @@ impl ControllerParams {
             (
                 "controller.envelope_beta_margin_rad",
                 self.envelope_beta_margin_rad,
+            ),
+            (
+                "controller.envelope_beta_gain_per_s",
+                self.envelope_beta_gain_per_s,
             ),
             ("controller.envelope_washout_s", self.envelope_washout_s),
             (

@@ -25,7 +25,9 @@
 pub mod bus;
 pub mod closed_loop;
 pub mod driver;
+pub mod envelope_plot;
 pub mod faults;
+pub mod fixed;
 pub mod mismatch;
 pub mod motor;
 pub mod noise;

@@ -67,6 +67,7 @@ fn color_of(label: &str, k: usize) -> RGBColor {
         "off" => RGBColor(200, 40, 40),
         "nonpredictive" => RGBColor(30, 90, 200),
         "mpc" => RGBColor(20, 140, 60),
+        "mpc-coupled" => RGBColor(150, 60, 180),
         _ => {
             let (r, g, b) = Palette99::pick(k).to_rgba().rgb();
             RGBColor(r, g, b)

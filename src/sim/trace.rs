@@ -3,6 +3,8 @@
 
 use std::io::{self, Write};
 
+use super::fixed::push_fixed;
+
 use super::plant::Truth;
 use crate::can::map::Output;
 use crate::gateway::{CycleReport, OwnFrame};
@@ -100,48 +102,59 @@ slip_angle_fl_rad,slip_angle_fr_rad,slip_angle_rl_rad,slip_angle_rr_rad,\
 kappa_fl,kappa_fr,kappa_rl,kappa_rr,gateway_state,gateway_faults";
 
 /// Write `rows` as CSV with [`HEADER`]. `torque_*_nm` are the torques the motors deliver;
-/// `torque_req_*_nm` what was asked of them.
+/// `torque_req_*_nm` what was asked of them. Numbers are std's fixed-point text
+/// ([`super::fixed`]).
 pub fn write_trace<W: Write>(mut w: W, rows: &[TraceRow]) -> io::Result<()> {
     writeln!(w, "{HEADER}")?;
+    let mut line: Vec<u8> = Vec::with_capacity(512);
     for r in rows {
+        line.clear();
         let t = &r.truth;
-        write!(
-            w,
-            "{:.4},{:.4},{:.4},{:.6},{:.4},{:.4},{:.6},{:.6},{:.6},{:.4},{:.4},{:.3}",
-            r.t_s,
-            t.x_m,
-            t.y_m,
-            t.psi_rad,
-            t.u_mps,
-            t.v_mps,
-            t.r_radps,
-            r.yaw_rate_ref_radps,
-            t.beta_rad,
-            t.ax_mps2,
-            t.ay_mps2,
-            r.steer_wheel_rad.to_degrees()
-        )?;
+        let mut put = |x: f64, d: usize| {
+            if !line.is_empty() {
+                line.push(b',');
+            }
+            push_fixed(&mut line, x, d);
+        };
+        for (x, d) in [
+            (r.t_s, 4),
+            (t.x_m, 4),
+            (t.y_m, 4),
+            (t.psi_rad, 6),
+            (t.u_mps, 4),
+            (t.v_mps, 4),
+            (t.r_radps, 6),
+            (r.yaw_rate_ref_radps, 6),
+            (t.beta_rad, 6),
+            (t.ax_mps2, 4),
+            (t.ay_mps2, 4),
+            (r.steer_wheel_rad.to_degrees(), 3),
+        ] {
+            put(x, d);
+        }
         for v in t.motor_torque_nm {
-            write!(w, ",{v:.2}")?;
+            put(v, 2);
         }
         for v in t.rho2 {
-            write!(w, ",{v:.5}")?;
+            put(v, 5);
         }
-        write!(w, ",{:.5}", t.rho2_max())?;
+        put(t.rho2_max(), 5);
         for v in r.torque_request_nm {
-            write!(w, ",{v:.2}")?;
+            put(v, 2);
         }
-        write!(w, ",{:.1},{:.5}", r.yaw_moment_req_nm, r.rho2_max_est)?;
+        put(r.yaw_moment_req_nm, 1);
+        put(r.rho2_max_est, 5);
         for v in t.fz_n {
-            write!(w, ",{v:.1}")?;
+            put(v, 1);
         }
         for v in t.slip_angle_rad {
-            write!(w, ",{v:.6}")?;
+            put(v, 6);
         }
         for v in t.kappa {
-            write!(w, ",{v:.6}")?;
+            put(v, 6);
         }
-        writeln!(w, ",{},{}", r.state, r.faults)?;
+        writeln!(line, ",{},{}", r.state, r.faults)?;
+        w.write_all(&line)?;
     }
     w.flush()
 }

@@ -112,6 +112,8 @@ where
     Ok(())
 }
 
+/// The figure's panels, one per test, each a table of which runs and which figure it plots.
+/// Why this is long: a declarative list of the catalogue's panels, one entry per test.
 fn panels(v: &VehicleRuns, entrants: &[Entrant]) -> Vec<Panel<'static>> {
     let each = |f: &dyn Fn(&Run) -> Option<(f64, f64)>, label: &dyn Fn(usize) -> String| {
         entrants

@@ -129,6 +129,7 @@ pub fn criteria_table(v: &VehicleRuns, entrants: &[Entrant]) -> String {
 }
 
 /// The rows that read the targets across the catalogue and across controllers.
+/// Why this is long: one row per target of docs/standard-tests.md, in the table's order.
 fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
     let table4: Vec<&[Run]> = entrants
         .iter()
