@@ -127,10 +127,12 @@ pub fn scores(vehicles: &[VehicleRuns], entrants: &[Entrant]) -> Vec<Score> {
         .collect()
 }
 
-/// The documented grid: the passive car; the paper's controllers at Table 4 without and with
-/// the envelope, and at P 40000; `mpc-coupled` at P 80000 and 150000, with the tire penalty
-/// inactive (gamma 0.006) and acting (gamma 1, n 12), without the envelope and with three
-/// envelopes (dbeta 1 / 2 / 3 deg, c2 4 / 6 / 8 deg/s).
+/// The documented grid (15 sets): the passive car; the paper's controllers at Table 4
+/// without and with the default envelope (they are also the reference of the disqualifying
+/// key); `mpc-coupled` at P 80000 with the tire penalty inactive (gamma 0.006) and acting
+/// (gamma 1, n 12), each without the envelope (main's defaults before the envelope) and with
+/// three envelopes (dbeta 1 deg with c2 6 and 10 deg/s, dbeta 2 deg with c2 8 deg/s); and at
+/// P 150000, gamma 0.006, with the two dbeta 1 deg envelopes.
 pub fn documented_grid() -> Vec<Entrant> {
     let t4 = table4();
     let env = |margin_deg: f64, rate_degps: f64| {
@@ -153,32 +155,29 @@ pub fn documented_grid() -> Vec<Entrant> {
                 envelope,
             });
         }
-        g.push(Entrant {
-            mode,
-            weights: Weights {
-                yaw_gain: 40_000.0,
-                ..t4
-            },
-            envelope: defaults,
-        });
     }
-    for p in [80_000.0, 150_000.0] {
-        for gamma in [0.006, 1.0] {
-            let weights = Weights {
-                yaw_gain: p,
-                smoothness: 0.0,
-                penalty_gain: gamma,
-                penalty_exponent: 12,
-                horizon: 10,
-            };
-            for envelope in [None, env(1.0, 4.0), env(2.0, 6.0), env(3.0, 8.0)] {
-                g.push(Entrant {
-                    mode: Mode::MpcCoupled,
-                    weights,
-                    envelope,
-                });
-            }
+    let coupled = |p: f64, gamma: f64| Weights {
+        yaw_gain: p,
+        smoothness: 0.0,
+        penalty_gain: gamma,
+        penalty_exponent: 12,
+        horizon: 10,
+    };
+    for gamma in [0.006, 1.0] {
+        for envelope in [None, env(1.0, 6.0), env(1.0, 10.0), env(2.0, 8.0)] {
+            g.push(Entrant {
+                mode: Mode::MpcCoupled,
+                weights: coupled(80_000.0, gamma),
+                envelope,
+            });
         }
+    }
+    for envelope in [env(1.0, 6.0), env(1.0, 10.0)] {
+        g.push(Entrant {
+            mode: Mode::MpcCoupled,
+            weights: coupled(150_000.0, 0.006),
+            envelope,
+        });
     }
     g
 }
