@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::control::{Mode, Preset};
+use tvgw::gateway::TriggerMode;
 use tvgw::sim::scenario::ScenarioName;
 use tvgw::sim::standard::Direction;
 
@@ -23,11 +24,13 @@ pub struct NetworkArgs {
 }
 
 impl NetworkArgs {
-    /// The network and the map these options name.
-    pub fn load(&self) -> anyhow::Result<(Network, SignalMap)> {
+    /// The network and the map these options name, for a vehicle whose wheels roll on
+    /// `wheel_radius_m` [m] (wheel speeds in linear units).
+    pub fn load(&self, wheel_radius_m: f64) -> anyhow::Result<(Network, SignalMap)> {
         Ok(tvgw::config::load_network(
             self.dbc.as_deref(),
             self.map.as_deref(),
+            wheel_radius_m,
         )?)
     }
 }
@@ -67,6 +70,24 @@ impl From<ModeArg> for Mode {
             ModeArg::Nonpredictive => Mode::Nonpredictive,
             ModeArg::Mpc => Mode::Mpc,
             ModeArg::MpcCoupled => Mode::MpcCoupled,
+        }
+    }
+}
+
+/// `--trigger`: what runs the gateway's cycles (overrides `[gateway] trigger`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TriggerArg {
+    /// Every period at a fixed deadline.
+    Deadline,
+    /// As soon as the period's sensor set is complete, the deadline as the fallback.
+    Data,
+}
+
+impl From<TriggerArg> for TriggerMode {
+    fn from(t: TriggerArg) -> TriggerMode {
+        match t {
+            TriggerArg::Deadline => TriggerMode::Deadline,
+            TriggerArg::Data => TriggerMode::Data,
         }
     }
 }

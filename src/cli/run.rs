@@ -23,7 +23,7 @@ use tvgw::gateway::Gateway;
 use tvgw::rt::socket::{BusOptions, CanBus, IdFilter};
 use tvgw::rt::Transport;
 
-use super::args::{init_tracing, mode_of, ModeArg, NetworkArgs, PresetArg};
+use super::args::{init_tracing, mode_of, ModeArg, NetworkArgs, PresetArg, TriggerArg};
 
 /// Arguments of `tvgw run`.
 #[derive(clap::Args, Debug)]
@@ -57,6 +57,21 @@ pub struct Args {
     /// Print the exit summary as one JSON object on stdout as well.
     #[arg(long)]
     pub json_summary: bool,
+    /// What runs a cycle (default: the configuration's `[gateway] trigger`).
+    #[arg(long, value_enum)]
+    pub trigger: Option<TriggerArg>,
+}
+
+/// Say at start which messages the gateway uses without a checksum or a counter (the map
+/// declares them so); `TVGW_STATUS.FAULTS` carries `UNPROTECTED` while it runs so.
+pub fn report_unprotected(gateway: &Gateway) {
+    let names = gateway.unprotected_messages();
+    if !names.is_empty() {
+        tracing::warn!(
+            "E2E: {} without a checksum or a counter (as the map declares): corruption or a frozen sender on them is caught only by freshness, range and plausibility; TVGW_STATUS.FAULTS reports UNPROTECTED",
+            names.join(", ")
+        );
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -66,9 +81,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Preset::from(p).apply(&mut config.controller);
     }
     let mode = mode_of(args.controller, args.preset);
-    let (net, map) = args.network.load()?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
-    let params = config.gateway.clone();
+    report_unprotected(&gateway);
+    let mut params = config.gateway.clone();
+    if let Some(t) = args.trigger {
+        params.trigger = t.into();
+    }
     let bus = open_bus(&args.iface, &gateway, params.rx_poll_us)?;
     let stop = stop_on_signals()?;
     let (recorder, writer) = match &args.record {
@@ -87,10 +106,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => None,
     };
     tracing::info!(
-        "tvgw run on {}: controller {:?}, period {} us{}",
+        "tvgw run on {}: controller {:?}, period {} us, {}-triggered cycles (sensor set: {}){}",
         args.iface,
         mode,
         gateway.period_us(),
+        params.trigger.name(),
+        gateway.sensor_set().join(", "),
         args.record
             .as_ref()
             .map(|p| format!(", recording to {}", p.display()))

@@ -13,14 +13,14 @@ use tvgw::can::Network;
 use tvgw::config::{self, Config};
 use tvgw::control::envelope::EnvelopeReport;
 use tvgw::control::{Mode, Preset};
-use tvgw::gateway::Gateway;
+use tvgw::gateway::{Gateway, TriggerMode};
 use tvgw::sim::closed_loop::{self, LoopParams, RunResult, SimVehicle};
 use tvgw::sim::envelope_plot::{self, EnvelopeRun};
 use tvgw::sim::plot::{self, FigureFormat, PlotRun};
 use tvgw::sim::scenario::Scenario;
 use tvgw::sim::trace;
 
-use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg};
+use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg, TriggerArg};
 
 /// Arguments of `tvgw simulate`.
 #[derive(clap::Args, Debug)]
@@ -72,6 +72,9 @@ pub struct Options {
     /// Signal map (default: the embedded dbc/tvgw.map.toml).
     #[arg(long, value_name = "FILE")]
     pub map: Option<PathBuf>,
+    /// What runs the gateway's cycles (default: the configuration's `[gateway] trigger`).
+    #[arg(long, value_enum)]
+    pub trigger: Option<TriggerArg>,
 }
 
 /// `name.csv` -> `name-mpc.csv`.
@@ -102,8 +105,15 @@ fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
-    let (net, map) = config::load_network(args.dbc.as_deref(), args.map.as_deref())?;
+    let (net, map) = config::load_network(
+        args.dbc.as_deref(),
+        args.map.as_deref(),
+        config.vehicle.wheel_radius_m,
+    )?;
     let scenario = args.scenario.build(scenario.into(), &config.vehicle)?;
+    if let Some(t) = args.trigger {
+        config.gateway.trigger = t.into();
+    }
     Ok(Setup {
         params: config.sim_loop(),
         net,
@@ -124,6 +134,7 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<(RunResult, Vec<EnvelopeRepo
         &s.map,
     )?;
     let mut gw = Gateway::new(&p.core, s.net.clone(), s.map.clone(), mode)?;
+    gw.set_trigger_mode(p.trigger);
     let mut reports = Vec::new();
     let r = closed_loop::run_with(vehicle, &mut gw, |gw| {
         reports.push(*gw.controller().envelope().report());
@@ -159,8 +170,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             trace::write_trace(std::io::BufWriter::new(f), &r.rows)
                 .with_context(|| format!("{}: cannot write", path.display()))?;
         }
+        let trigger = match s.params.trigger {
+            TriggerMode::Deadline => String::new(),
+            TriggerMode::Data => {
+                format!(" ({} of {} cycles data-triggered)", r.cycles.1, r.cycles.0)
+            }
+        };
         println!(
-            "{} {}: {}",
+            "{} {}: {}{trigger}",
             s.scenario.name.as_str(),
             mode.name(),
             r.summary.line()
@@ -192,17 +209,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("{}: cannot draw", path.display()))?;
     }
     if let Some(path) = &args.opts.envelope_plot {
-        let env_runs: Vec<EnvelopeRun> = runs
-            .iter()
-            .map(|(m, r, e)| EnvelopeRun {
-                label: m.name(),
-                rows: &r.rows,
-                reports: e,
-            })
-            .collect();
-        let title = format!("Stability envelope: {conditions}");
-        envelope_plot::draw(path, &title, &s.params.core.controller, &env_runs)
-            .with_context(|| format!("{}: cannot draw", path.display()))?;
+        draw_envelope(path, &conditions, &s, &runs)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The envelope's figure (`--envelope-plot`) of `runs`.
+fn draw_envelope(
+    path: &std::path::Path,
+    conditions: &str,
+    s: &Setup,
+    runs: &[(Mode, RunResult, Vec<EnvelopeReport>)],
+) -> anyhow::Result<()> {
+    let env_runs: Vec<EnvelopeRun> = runs
+        .iter()
+        .map(|(m, r, e)| EnvelopeRun {
+            label: m.name(),
+            rows: &r.rows,
+            reports: e,
+        })
+        .collect();
+    let title = format!("Stability envelope: {conditions}");
+    envelope_plot::draw(path, &title, &s.params.core.controller, &env_runs)
+        .with_context(|| format!("{}: cannot draw", path.display()))
 }

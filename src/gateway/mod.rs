@@ -41,18 +41,23 @@ mod correction;
 mod counters;
 mod own_frames;
 mod rx;
+mod trigger;
 mod tx;
 
 pub use counters::{Counters, MessageCounters};
 pub use own_frames::{OwnFrame, OwnFrames};
+pub use trigger::{Trigger, TriggerMode, MIN_GAP_FRACTION, SLACK_FRACTION};
 pub use tx::{TxFrames, MAX_TX_FRAMES};
 
 use correction::Correction;
 use rx::RxStore;
+use trigger::Schedule;
 use tx::{Sent, TxSide};
 
+use crate::can::e2e::Scheme;
 use crate::can::map::{sensor_group, Output, SignalMap};
-use crate::can::{e2e, CanFrame, Message, Network};
+use crate::can::status;
+use crate::can::{CanFrame, Network};
 use crate::control::{Controller, ControllerParams, Inputs, Mode, Outputs};
 use crate::safety::plausibility::WheelHistory;
 use crate::safety::{
@@ -108,6 +113,8 @@ pub struct CycleReport {
     pub correction_weight: f64,
     /// `safety::guard::violation` bits of this cycle.
     pub guard_violations: u32,
+    /// What made the cycle run ([`trigger`]).
+    pub trigger: Trigger,
 }
 
 /// A network, map or parameter set the gateway cannot run with.
@@ -116,9 +123,16 @@ pub enum GatewayError {
     /// A parameter is out of range.
     #[error("{0}")]
     Param(#[from] ParamError),
-    /// A message the gateway receives or sends has no E2E COUNTER/CHECKSUM.
-    #[error("{file}: message {message} has no E2E COUNTER and CHECKSUM signals; tvgw accepts and sends only protected messages")]
+    /// A message the gateway receives or sends has no E2E scheme in the map.
+    #[error("{file}: message {message} has no E2E scheme: the signal map declares one per message (or `e2e = \"none\"`)")]
     NotProtected { file: String, message: String },
+    /// An output is bound to a CAN FD message; the gateway sends classic frames only.
+    #[error("{file}: output message {message} is CAN FD ({len} bytes); tvgw sends classic CAN frames only")]
+    FdOutput {
+        file: String,
+        message: String,
+        len: usize,
+    },
     /// The map binds an input to a message the gateway sends itself.
     #[error("{file}: input {input} is bound to {message}, which tvgw sends itself")]
     InputOnOwnMessage {
@@ -131,12 +145,14 @@ pub enum GatewayError {
     TooManyTxMessages { count: usize },
 }
 
-/// `msg` carries COUNTER and CHECKSUM, or the error naming it.
-fn require_protected(net: &Network, msg: &Message) -> Result<(), GatewayError> {
-    e2e::check(msg).map_err(|_| GatewayError::NotProtected {
-        file: net.source.clone(),
-        message: msg.name.clone(),
-    })
+/// The E2E scheme the map gives message `m` (it gives one to every message it uses).
+fn scheme_of(net: &Network, map: &SignalMap, m: usize) -> Result<Scheme, GatewayError> {
+    map.e2e(m)
+        .copied()
+        .ok_or_else(|| GatewayError::NotProtected {
+            file: net.source.clone(),
+            message: net.messages[m].name.clone(),
+        })
 }
 
 /// The gateway's pure core. See the module documentation.
@@ -158,6 +174,8 @@ pub struct Gateway {
     last_cycle_us: Option<u64>,
     shutdown: bool,
     counters: Counters,
+    /// When cycles run ([`trigger`]).
+    schedule: Schedule,
 }
 
 impl Gateway {
@@ -172,7 +190,7 @@ impl Gateway {
     ) -> Result<Gateway, GatewayError> {
         params.validate()?;
         let own = OwnFrames::new(&network, &map);
-        let tx = TxSide::new(&network, &own)?;
+        let tx = TxSide::new(&network, &map, &own)?;
         let rx = RxStore::new(&network, &map, &own, &params.safety)?;
         // The control period is the torque messages' cycle time; without one in the DBC, the
         // controller's sample time Ts.
@@ -191,6 +209,7 @@ impl Gateway {
         let history = (motor_period_us.div_ceil(period_us.max(1)) as usize).saturating_add(1);
         Ok(Gateway {
             wheel_history: WheelHistory::new(history),
+            schedule: Schedule::new(period_us, rx.periods_us()),
             supervisor: Supervisor::new(&params.safety, *tx.whitelist()),
             correction: Correction::new(Controller::new(&params.vehicle, &params.controller, mode)),
             guard: Guard::new(&params.safety),
@@ -229,14 +248,29 @@ impl Gateway {
         }
     }
 
-    /// One control cycle at `now_us` [us]; `last_cycle_us` [us] (the previous cycle's compute
-    /// time) goes into `TVGW_STATUS.CYCLE_TIME_US`. Writes the torque request frames and
-    /// `TVGW_STATUS` into `out`.
+    /// One control cycle at `now_us` [us] on the deadline (a shell that keeps the fixed
+    /// period itself); see [`Gateway::cycle_by`].
     pub fn cycle(&mut self, now_us: u64, last_cycle_us: u32, out: &mut TxFrames) -> CycleReport {
+        self.cycle_by(Trigger::Deadline, now_us, last_cycle_us, out)
+    }
+
+    /// One control cycle at `now_us` [us], run by `trigger` (what [`Gateway::due`] said);
+    /// `last_cycle_us` [us] (the previous cycle's compute time) goes into
+    /// `TVGW_STATUS.CYCLE_TIME_US`. Writes the torque request frames and `TVGW_STATUS` into
+    /// `out`.
+    pub fn cycle_by(
+        &mut self,
+        trigger: Trigger,
+        now_us: u64,
+        last_cycle_us: u32,
+        out: &mut TxFrames,
+    ) -> CycleReport {
         self.counters.cycles += 1;
+        self.counters.data_triggered += u64::from(trigger == Trigger::Data);
+        self.schedule.ran(trigger, now_us);
         let dt_s = self.dt_s(now_us);
-        let reception = self.rx.tick(now_us, &mut self.counters);
-        let mut inputs = self.rx.inputs(dt_s);
+        let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
+        let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
         self.wheel_history.push(&inputs.wheel_speed_radps);
         let findings = plausibility::check_aged(&inputs, &self.safety, self.wheel_radius_m, &band);
@@ -250,6 +284,15 @@ impl Gateway {
             deadline_missed: u64::from(last_cycle_us) > self.period_us,
             shutdown: self.shutdown,
         });
+        if self
+            .rx
+            .unprotected()
+            .chain(self.tx.unprotected())
+            .next()
+            .is_some()
+        {
+            verdict.faults |= status::FAULT_UNPROTECTED;
+        }
         self.counters.state_changes += u64::from(verdict.state != before);
         self.rx.count_findings(&verdict, &mut self.counters);
         if !verdict.trusts(sensor_group::FRICTION) {
@@ -288,7 +331,48 @@ impl Gateway {
             outputs,
             correction_weight: verdict.correction_weight,
             guard_violations: guarded.violations,
+            trigger,
         }
+    }
+
+    /// Run cycles on `mode` ([`trigger`]): the deadline only (the default), or as soon as
+    /// the period's sensor set is complete with the deadline as the fallback.
+    pub fn set_trigger_mode(&mut self, mode: TriggerMode) {
+        self.schedule.set_mode(mode);
+    }
+
+    /// The trigger mode.
+    pub fn trigger_mode(&self) -> TriggerMode {
+        self.schedule.mode()
+    }
+
+    /// Whether a cycle is due at `now_us` [us] and by what: ask after every frame and at
+    /// every [`Gateway::wake_us`], then run [`Gateway::cycle_by`] with the answer.
+    pub fn due(&mut self, now_us: u64) -> Option<Trigger> {
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        self.schedule.due(now_us, set)
+    }
+
+    /// [us] when a cycle becomes due if no frame arrives before: the shell sleeps until then
+    /// or the next frame, whichever comes first.
+    pub fn wake_us(&mut self, now_us: u64) -> u64 {
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        self.schedule.wake_us(now_us, set)
+    }
+
+    /// [us] the next deadline (without a data trigger the cycle runs then).
+    pub fn next_deadline_us(&mut self, now_us: u64) -> u64 {
+        self.schedule.next_deadline_us(now_us)
+    }
+
+    /// Names of the messages of the period's sensor set (those whose DBC cycle time is at
+    /// most the control period), whose completion triggers a cycle in `data` mode.
+    pub fn sensor_set(&self) -> Vec<&str> {
+        self.schedule
+            .sensor_set()
+            .iter()
+            .map(|&s| self.counters.messages[s].name.as_str())
+            .collect()
     }
 
     /// [s] time since the last cycle (the difference of the two times in seconds); the
@@ -301,6 +385,16 @@ impl Gateway {
         };
         self.last_cycle_us = Some(now_us);
         dt_s
+    }
+
+    /// Names of the messages received or sent without a checksum or without a counter (the
+    /// map declares them so): reported at start and by `FAULTS.UNPROTECTED`.
+    pub fn unprotected_messages(&self) -> Vec<&str> {
+        self.rx
+            .unprotected()
+            .chain(self.tx.unprotected())
+            .map(|m| self.network.messages[m].name.as_str())
+            .collect()
     }
 
     /// Begin a controlled stop: the correction fades to zero, then the driver's even split

@@ -1,9 +1,9 @@
 //! The receive store of the [`Gateway`](super::Gateway): one slot per message an input is
-//! bound to, each frame's length, E2E and counter checks (the rules are
-//! [`safety::rx`](crate::safety::rx)'s), decode and store; the controller's inputs assembled
-//! from the stored values.
+//! bound to, each frame's length, E2E (the message's scheme from the signal map) and counter
+//! checks (the rules are [`safety::rx`](crate::safety::rx)'s), decode and store; the inputs'
+//! qualifiers; the controller's inputs assembled from the stored values.
 
-use crate::can::e2e;
+use crate::can::e2e::Scheme;
 use crate::can::map::{Binding, Input, SignalMap};
 use crate::can::{CanFrame, Network};
 use crate::control::Inputs;
@@ -18,6 +18,8 @@ use super::{Counters, GatewayError, MessageCounters};
 struct RxSlot {
     message: usize,
     check: RxCheck,
+    /// The message's E2E scheme.
+    e2e: Scheme,
     /// Offset of its signals in `RxStore::values`.
     offset: usize,
     /// `can::map::sensor_group` bits of the inputs it carries.
@@ -44,6 +46,8 @@ pub(super) struct RxStore {
     scratch: Vec<f64>,
     /// Per logical input (`Input::index`).
     sources: Vec<Option<InputSource>>,
+    /// The map's qualifiers, by input (`Input::index`).
+    map: SignalMap,
     safety: SafetyParams,
 }
 
@@ -82,15 +86,16 @@ impl RxStore {
             let slot = match slot_of_message[message] {
                 Some(s) => s,
                 None => {
-                    super::require_protected(net, msg)?;
-                    let counter_modulus = msg.counter.map(|c| 1u16 << msg.signals[c].size.min(15));
+                    let e2e = super::scheme_of(net, map, message)?;
                     slots.push(RxSlot {
                         message,
                         check: RxCheck::new(RxExpect {
                             len: msg.len,
                             period_us: msg.cycle_time_us().unwrap_or(default_period_us),
-                            counter_modulus,
+                            counter_modulus: e2e.counter.map(|c| c.modulus),
+                            counter_step: e2e.counter.map_or(1, |c| c.step),
                         }),
+                        e2e,
                         offset,
                         groups: 0,
                     });
@@ -113,8 +118,17 @@ impl RxStore {
             scratch: vec![0.0; max_signals.unwrap_or(0)],
             slots,
             sources,
+            map: map.clone(),
             safety: safety.clone(),
         })
+    }
+
+    /// Indices of the messages received without a checksum or a counter.
+    pub fn unprotected(&self) -> impl Iterator<Item = usize> + '_ {
+        self.slots
+            .iter()
+            .filter(|s| !s.e2e.is_complete())
+            .map(|s| s.message)
     }
 
     /// Empty counters of every slot's message, in slot order.
@@ -159,13 +173,11 @@ impl RxStore {
         let check = if data.len() != msg.len {
             FrameCheck::BadLength
         } else {
-            match e2e::verify(msg, data) {
+            match slot.e2e.verify(msg, data) {
                 Err(_) => FrameCheck::BadChecksum,
                 Ok(counter) => match msg.decode(data, &mut self.scratch[..n]) {
                     Err(_) => FrameCheck::Undecodable,
-                    Ok(()) => FrameCheck::Ok {
-                        counter: Some(counter),
-                    },
+                    Ok(()) => FrameCheck::Ok { counter },
                 },
             }
         };
@@ -188,7 +200,7 @@ impl RxStore {
 
     /// Freshness of every message at control time `now_us` [us], folded into the cycle's
     /// reception results; messages that went stale are counted.
-    pub fn tick(&mut self, now_us: u64, c: &mut Counters) -> Reception {
+    pub fn tick(&mut self, net: &Network, now_us: u64, c: &mut Counters) -> Reception {
         let mut reception = Reception::default();
         for (slot, count) in self.slots.iter_mut().zip(c.messages.iter_mut()) {
             if slot.check.tick(now_us, &self.safety) {
@@ -196,7 +208,34 @@ impl RxStore {
             }
             reception.add(slot.groups, &slot.check, &self.safety);
         }
+        // A sensor that reports itself invalid (its qualifier) counts as a stale input.
+        for &i in Input::ALL {
+            let Some(src) = self.sources[i.index()] else {
+                continue;
+            };
+            if self.map.qualifier(i).is_some()
+                && self.slots[src.slot].check.is_valid(&self.safety)
+                && !self.qualified(net, i, src)
+            {
+                reception.disown(i.sensor_group());
+                c.messages[src.slot].disowned += 1;
+            }
+        }
         reception
+    }
+
+    /// Whether input `i`'s sensor reports itself valid in the latest stored frame (true
+    /// without qualifiers).
+    fn qualified(&self, net: &Network, i: Input, src: InputSource) -> bool {
+        let Some(q) = self.map.qualifier(i) else {
+            return true;
+        };
+        let slot = &self.slots[src.slot];
+        let msg = &net.messages[slot.message];
+        q.is_valid(
+            msg,
+            &self.values[slot.offset..slot.offset + msg.signals.len()],
+        )
     }
 
     /// Count the supervisor's range and cross-check findings against the messages that carry
@@ -219,19 +258,21 @@ impl RxStore {
         }
     }
 
-    fn input_valid(&self, i: Input) -> bool {
+    fn input_valid(&self, net: &Network, i: Input) -> bool {
         match self.sources[i.index()] {
-            Some(src) => self.slots[src.slot].check.is_valid(&self.safety),
+            Some(src) => {
+                self.slots[src.slot].check.is_valid(&self.safety) && self.qualified(net, i, src)
+            }
             None => false,
         }
     }
 
     /// The controller's inputs from the latest stored values, `mu` only when valid.
-    pub fn inputs(&self, dt_s: f64) -> Inputs {
+    pub fn inputs(&self, net: &Network, dt_s: f64) -> Inputs {
         use Input::*;
         let four = |a, b, c, d| [self.input(a), self.input(b), self.input(c), self.input(d)];
-        let friction_valid = self.input_valid(FrictionCoeff)
-            && self.input_valid(FrictionValid)
+        let friction_valid = self.input_valid(net, FrictionCoeff)
+            && self.input_valid(net, FrictionValid)
             && self.input(FrictionValid) > 0.5;
         Inputs {
             dt_s,
@@ -244,10 +285,24 @@ impl RxStore {
             motor_torque_nm: four(MotorTorqueFl, MotorTorqueFr, MotorTorqueRl, MotorTorqueRr),
             motor_speed_radps: four(MotorSpeedFl, MotorSpeedFr, MotorSpeedRl, MotorSpeedRr),
             motor_fault: [MotorFaultFl, MotorFaultFr, MotorFaultRl, MotorFaultRr]
-                .map(|i| self.input_valid(i) && self.input(i) > 0.5),
+                .map(|i| self.input_valid(net, i) && self.input(i) > 0.5),
             driver_torque_nm: self.input(DriverTorque),
             brake_pressed: self.input(BrakePressed) > 0.5,
             mu: friction_valid.then(|| self.input(FrictionCoeff)),
         }
+    }
+
+    /// [us] the expected period of every slot's message, in slot order.
+    pub fn periods_us(&self) -> impl Iterator<Item = u64> + '_ {
+        self.slots.iter().map(|s| s.check.expect().period_us)
+    }
+
+    /// [us] the oldest and the newest receive time of the latest accepted frames of
+    /// `slots`; `None` while one of them has none.
+    pub fn rx_times(&self, slots: &[usize]) -> Option<(u64, u64)> {
+        slots.iter().try_fold((u64::MAX, 0), |(lo, hi), &s| {
+            let t = self.slots[s].check.last_rx_us()?;
+            Some((lo.min(t), hi.max(t)))
+        })
     }
 }

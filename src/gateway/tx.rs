@@ -1,7 +1,8 @@
 //! The transmit side of the [`Gateway`](super::Gateway): one cycle's outputs encoded with
-//! COUNTER and CHECKSUM, on whitelisted identifiers only.
+//! each message's E2E counter and checksum (its scheme from the map), on whitelisted
+//! identifiers only.
 
-use crate::can::e2e;
+use crate::can::e2e::Scheme;
 use crate::can::map::{Output, SignalMap};
 use crate::can::{CanFrame, Network};
 use crate::control::Outputs;
@@ -87,11 +88,12 @@ impl Sent<'_> {
     }
 }
 
-/// One transmitted message and its E2E counter.
+/// One transmitted message, its E2E scheme and counter.
 #[derive(Clone, Debug)]
 struct TxSlot {
     message: usize,
     counter: u8,
+    e2e: Scheme,
 }
 
 /// The transmit side: our messages, their counters, the whitelist.
@@ -103,23 +105,32 @@ pub(super) struct TxSide {
 }
 
 impl TxSide {
-    /// The messages of `own`: each must be E2E protected, and one cycle sends at most
-    /// [`MAX_TX_FRAMES`].
-    pub fn new(net: &Network, own: &OwnFrames) -> Result<TxSide, GatewayError> {
-        let slots: Vec<TxSlot> = own
+    /// The messages of `own`, each with its E2E scheme from `map` and a classic frame; one
+    /// cycle sends at most [`MAX_TX_FRAMES`].
+    pub fn new(net: &Network, map: &SignalMap, own: &OwnFrames) -> Result<TxSide, GatewayError> {
+        let slots = own
             .messages()
-            .map(|message| TxSlot {
-                message,
-                counter: 0,
+            .map(|message| {
+                Ok(TxSlot {
+                    message,
+                    counter: 0,
+                    e2e: super::scheme_of(net, map, message)?,
+                })
             })
-            .collect();
+            .collect::<Result<Vec<TxSlot>, GatewayError>>()?;
         if slots.len() > MAX_TX_FRAMES {
             return Err(GatewayError::TooManyTxMessages { count: slots.len() });
         }
         let mut whitelist = TxWhitelist::default();
         for t in &slots {
             let msg = &net.messages[t.message];
-            super::require_protected(net, msg)?;
+            if msg.len > 8 {
+                return Err(GatewayError::FdOutput {
+                    file: net.source.clone(),
+                    message: msg.name.clone(),
+                    len: msg.len,
+                });
+            }
             whitelist.allow(msg.id, msg.extended, msg.len);
         }
         let max_signals = net.messages.iter().map(|m| m.signals.len()).max();
@@ -128,6 +139,14 @@ impl TxSide {
             values: vec![f64::NAN; max_signals.unwrap_or(0)],
             whitelist,
         })
+    }
+
+    /// Indices of the messages sent without a checksum or a counter.
+    pub fn unprotected(&self) -> impl Iterator<Item = usize> + '_ {
+        self.slots
+            .iter()
+            .filter(|t| !t.e2e.is_complete())
+            .map(|t| t.message)
     }
 
     /// (identifier, extended, length) of every frame we may send.
@@ -163,11 +182,11 @@ impl TxSide {
                     continue;
                 }
             }
-            if e2e::protect(msg, t.counter, &mut data).is_err() {
+            if t.e2e.protect(msg, t.counter, &mut data).is_err() {
                 counters.tx_blocked += 1;
                 continue;
             }
-            t.counter = e2e::counter_next(t.counter);
+            t.counter = t.e2e.next_counter(t.counter);
             let len = msg.len.min(8);
             match CanFrame::new(msg.id, msg.extended, &data[..len]) {
                 Some(f) if self.whitelist.allows(msg.id, msg.extended, len) => {

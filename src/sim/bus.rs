@@ -2,20 +2,22 @@
 //! torque-request frames back into per-motor commands.
 //!
 //! Every message the signal map reads from (wheel speeds, steering, IMU, driver demand, motor
-//! status, road friction) is sent at its `GenMsgCycleTime`, with COUNTER and CHECKSUM (E2E,
-//! design.md section 4), the values passing through the DBC codec so that quantisation and
-//! range clamping are those of the real bus. The start of each message's schedule is staggered
+//! status, road friction) is sent at its `GenMsgCycleTime`, protected by its E2E scheme (the
+//! map's; tvgw's own COUNTER and CHECKSUM by default, design.md section 4) and with its
+//! qualifier signals saying "valid", the values passing through the DBC codec so that
+//! quantisation and range clamping are those of the real bus. The start of each message's schedule is staggered
 //! by 1 ms per message, as ECUs on a real bus do not start in the same microsecond.
 //!
-//! Each inverter accepts its `MOTOR_TORQUE_REQ_*` frame only with a valid CRC and a fresh
-//! counter, and falls back to zero torque when no valid frame arrived for
+//! Each inverter accepts its `MOTOR_TORQUE_REQ_*` frame only with a valid checksum and a fresh
+//! counter (its message's scheme), and falls back to zero torque when no valid frame arrived for
 //! `timeout_cycles` of the message's cycle time (3 by default).
 //!
 //! No I/O, no clock: time comes in as an argument. Allocation-free after construction.
 
 use super::sensors::Readings;
+use crate::can::e2e::Scheme;
 use crate::can::map::{Input, Output, SignalMap};
-use crate::can::{e2e, CanFrame, Network};
+use crate::can::{CanFrame, Network};
 use crate::gateway::OwnFrames;
 
 /// [s] cycle time assumed for a message without `GenMsgCycleTime` (the default of
@@ -30,8 +32,8 @@ pub enum BusError {
     /// A message has more signals than a classic CAN frame can carry.
     #[error("message {0}: more than 64 signals")]
     TooManySignals(String),
-    /// A message the bus must send or receive is not E2E protected.
-    #[error("message {0}: no COUNTER/CHECKSUM (design.md section 4)")]
+    /// A message the bus must send or receive has no E2E scheme in the map.
+    #[error("message {0}: no E2E scheme in the signal map")]
     NotProtected(String),
 }
 
@@ -41,10 +43,13 @@ struct TxSlot {
     period_s: f64,
     next_s: f64,
     counter: u8,
+    e2e: Scheme,
     /// Sensor groups ([`sensors::group`](super::sensors::group) bits) this message needs.
     groups: u32,
     /// (signal index, logical input, scale) for each signal this message carries.
     signals: Vec<(usize, Input, f64)>,
+    /// (signal index, value) of the qualifier signals: a healthy sensor's "valid".
+    qualifiers: Vec<(usize, f64)>,
 }
 
 /// One inverter: the torque request it follows.
@@ -137,22 +142,28 @@ impl SensorBus {
                     if msg.signals.len() > MAX_SIGNALS {
                         return Err(BusError::TooManySignals(msg.name.clone()));
                     }
-                    if e2e::check(msg).is_err() {
+                    let Some(&e2e) = map.e2e(b.message) else {
                         return Err(BusError::NotProtected(msg.name.clone()));
-                    }
+                    };
                     tx.push(TxSlot {
                         message: b.message,
                         period_s: period_s(net, b.message),
                         next_s: 0.0,
                         counter: 0,
+                        e2e,
                         groups: 0,
                         signals: Vec::new(),
+                        qualifiers: Vec::new(),
                     });
                     let k = tx.len() - 1;
                     &mut tx[k]
                 }
             };
             slot.signals.push((b.signal, input, b.scale));
+            if let Some(q) = map.qualifier(input) {
+                slot.qualifiers
+                    .extend(q.valid_values(&net.messages[b.message]));
+            }
             slot.groups |= input.sensor_group();
         }
         // Stagger the schedules: message k starts k ms late (modulo its period).
@@ -180,7 +191,7 @@ impl SensorBus {
             if msg.signals.len() > MAX_SIGNALS {
                 return Err(BusError::TooManySignals(msg.name.clone()));
             }
-            if e2e::check(msg).is_err() {
+            if map.e2e(b.message).is_none() {
                 return Err(BusError::NotProtected(msg.name.clone()));
             }
             inv.output = o;
@@ -196,6 +207,14 @@ impl SensorBus {
             values: [f64::NAN; MAX_SIGNALS],
             counters: BusCounters::default(),
         })
+    }
+
+    /// Start every message's schedule `delay_s` [s] later: the sensors' phase against the
+    /// gateway's cycles (a study of the sampling delay; 0 by default).
+    pub fn delay_schedule(&mut self, delay_s: f64) {
+        for s in &mut self.tx {
+            s.next_s += delay_s;
+        }
     }
 
     /// Whether any input frame is due at `now_s` (read the sensors only then).
@@ -229,15 +248,18 @@ impl SensorBus {
             for &(sig, input, scale) in &slot.signals {
                 values[sig] = input_value(readings, input) / scale;
             }
+            for &(sig, v) in &slot.qualifiers {
+                values[sig] = v;
+            }
             let mut data = [0u8; 8];
             let Ok(report) = msg.encode(values, &mut data) else {
                 continue;
             };
             self.counters.clamped += report.clamped as u64;
-            if e2e::protect(msg, slot.counter, &mut data).is_err() {
+            if slot.e2e.protect(msg, slot.counter, &mut data).is_err() {
                 continue;
             }
-            slot.counter = e2e::counter_next(slot.counter);
+            slot.counter = slot.e2e.next_counter(slot.counter);
             if let Some(f) = CanFrame::new(msg.id, msg.extended, &data[..msg.len]) {
                 out.push(f);
                 self.counters.sent += 1;
@@ -258,11 +280,12 @@ impl SensorBus {
         };
         let decoded = self.own.decode(frame);
         let inv = &mut self.inverters[k];
-        let Some((d, counter)) = decoded.and_then(|d| Some((d, d.counter?))) else {
+        let Some(d) = decoded.filter(|d| d.e2e_ok) else {
             self.counters.rejected_crc += 1;
             return false;
         };
-        if inv.last_counter == Some(counter) {
+        let counter = d.counter;
+        if counter.is_some() && inv.last_counter == counter {
             self.counters.rejected_counter += 1;
             return false;
         }
@@ -270,7 +293,7 @@ impl SensorBus {
             Some(t) => {
                 inv.torque_nm = t;
                 inv.last_s = now_s;
-                inv.last_counter = Some(counter);
+                inv.last_counter = counter;
                 self.counters.accepted += 1;
                 true
             }
@@ -307,6 +330,7 @@ impl SensorBus {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::e2e;
 
     fn bus() -> (Network, SignalMap, SensorBus) {
         let net = Network::embedded();
