@@ -26,9 +26,27 @@ enum Command {
     Dbc(cli::dbc::Args),
     /// Feed a recorded candump log through the controller offline; write its torque frames.
     Replay(cli::replay::Args),
-    /// The tuning study: every controller and weight set through the lane change and the step steer.
+    /// The tuning sweep: every weight set of the grid through the whole catalogue of standard
+    /// tests on every mismatched vehicle, ranked by its worst case.
+    ///
+    /// The ranking keys, in order: runs unstable where the passive car or a Table 4
+    /// controller is stable; runs with peak |beta| more than 0.5 deg above the passive car's;
+    /// runs that fail a criterion; the ISO 3888-2 limits; the RMS yaw-rate error. The whole
+    /// grid takes about 12 minutes of CPU (docs/tuning.md).
     Sweep(cli::sweep::Args),
     /// The catalogue of standard handling tests for each controller, nominal and mismatched.
+    ///
+    /// FMVSS 126 sine with dwell (with the slowly increasing steer that finds A), NHTSA
+    /// fishhook and J-turn, ISO 3888-2 (limit by bisection and a stability scan), ISO 4138,
+    /// ISO 7401 step and frequency response, a friction drop, split-mu acceleration and ISO 9816
+    /// throttle lift, for the passive car (always: the baseline of the comparative criteria)
+    /// and each controller, on the nominal vehicle and the eight mismatched ones.
+    ///
+    /// Prints a Markdown table per vehicle set: one row per criterion, each cell `pass n/N
+    /// (worst value)`, then the targets across the catalogue and one row per mismatched
+    /// vehicle. About 4 s of CPU per controller and vehicle in a release build: the default
+    /// (4 controllers, 9 vehicles) takes 2-3 minutes on two cores. The procedures, criteria
+    /// and results: docs/standard-tests.md.
     Suite(cli::suite::Args),
 }
 
