@@ -8,7 +8,7 @@
 //! frames with their time and cycled every 5 ms. Offline there is no wall clock, so
 //! `CYCLE_TIME_US` is sent as 0 and the run stays deterministic.
 
-use super::bus::{BusCounters, BusError, SensorBus};
+use super::bus::{BusCounters, BusError, BusFrame, SensorBus};
 use super::faults::FaultInjector;
 use super::plant::{Plant, Truth};
 use super::road::FrictionEcu;
@@ -79,7 +79,7 @@ pub struct SimVehicle {
     steps: u64,
     driver_every: u64,
     /// Faults between the vehicle and the bus, on scenario time, and their frames in flight.
-    faults: Option<(FaultInjector, Vec<CanFrame>)>,
+    faults: Option<(FaultInjector, Vec<BusFrame>)>,
     /// [m] distance the C.G. has travelled (where the surface changes).
     travelled_m: f64,
     /// The friction estimator on the bus.
@@ -182,9 +182,9 @@ impl SimVehicle {
         self.bus.torque_commands(self.time_s())
     }
 
-    /// The sensor frames due now, appended to `out`, after the faults (dropped, altered and
-    /// added frames).
-    pub fn emit(&mut self, out: &mut Vec<CanFrame>) {
+    /// The sensor frames due now, each with its bus, appended to `out`, after the faults
+    /// (dropped, altered and added frames).
+    pub fn emit(&mut self, out: &mut Vec<BusFrame>) {
         let t = self.time_s();
         match self.faults.take() {
             None => self.poll_sensors(t, out),
@@ -192,7 +192,10 @@ impl SimVehicle {
                 sent.clear();
                 self.poll_sensors(t, &mut sent);
                 let net = self.bus.network();
-                out.extend(sent.iter().filter_map(|f| injector.filter(t, f, net)));
+                out.extend(
+                    sent.iter()
+                        .filter_map(|bf| injector.filter(t, bf, net).map(|f| (bf.0, f))),
+                );
                 injector.extra(t, net, out);
                 self.faults = Some((injector, sent));
             }
@@ -200,7 +203,7 @@ impl SimVehicle {
     }
 
     /// The sensor frames due at `t` [s], appended to `out`.
-    fn poll_sensors(&mut self, t: f64, out: &mut Vec<CanFrame>) {
+    fn poll_sensors(&mut self, t: f64, out: &mut Vec<BusFrame>) {
         let need = self.bus.due(t);
         if need != 0 {
             let mu = self.friction.update(t, self.plant.mu());
@@ -235,9 +238,9 @@ impl SimVehicle {
         }
     }
 
-    /// A frame for the motors, received now; returns whether an inverter accepted it.
-    pub fn on_frame(&mut self, frame: &CanFrame) -> bool {
-        self.bus.on_frame(self.time_s(), frame)
+    /// A frame for the motors, received now on `bus`; returns whether an inverter accepted it.
+    pub fn on_frame(&mut self, bus: Bus, frame: &CanFrame) -> bool {
+        self.bus.on_frame(self.time_s(), bus, frame)
     }
 
     fn update_driver(&mut self) {
@@ -440,7 +443,7 @@ pub fn run_with(
     let per_cycle = ((CYCLE_S / h).round() as u64).max(1);
     let steps = (vehicle.scenario.duration_s / h).round() as u64;
     let mut rows = Vec::with_capacity((steps / per_cycle + 2) as usize);
-    let mut rx: Vec<CanFrame> = Vec::with_capacity(32);
+    let mut rx: Vec<BusFrame> = Vec::with_capacity(32);
     let mut tx = TxFrames::default();
     let data = gw.trigger_mode() == TriggerMode::Data;
     let mut last = None;
@@ -448,8 +451,8 @@ pub fn run_with(
         let t_us = vehicle.time_us();
         rx.clear();
         vehicle.emit(&mut rx);
-        for f in &rx {
-            gw.on_frame(t_us, Bus::MAIN, f);
+        for (bus, f) in &rx {
+            gw.on_frame(t_us, *bus, f);
         }
         // On the deadline: every 5 ms. Data-triggered: at the plant step the sensor set
         // completes (or the deadline that bounds it); the trace keeps its 5 ms rows.
@@ -460,8 +463,8 @@ pub fn run_with(
         if let Some(trigger) = trigger {
             let report = gw.cycle_by(trigger, t_us, 0, &mut tx);
             after_cycle(gw);
-            for f in tx.as_slice() {
-                vehicle.on_frame(f);
+            for (bus, f) in tx.iter() {
+                vehicle.on_frame(bus, f);
             }
             last = Some(report);
         }
