@@ -9,6 +9,7 @@ use tvgw::can::Network;
 use tvgw::control::{Mode, Preset};
 use tvgw::gateway::TriggerMode;
 use tvgw::sim::scenario::ScenarioName;
+use tvgw::sim::standard::Direction;
 
 /// `--dbc` and `--map` of the commands that talk to the bus: declared once so that they
 /// read and load alike.
@@ -132,6 +133,26 @@ pub enum ScenarioArg {
     Profile,
     /// The preview driver follows `--path FILE`.
     Path,
+    /// FMVSS 126 / UN R140 sine with dwell: 80 km/h, 0.7 Hz, 500 ms dwell (`--steer-deg`, 5A).
+    SineWithDwell,
+    /// FMVSS 126 slowly increasing steer: 80 km/h, 13.5 deg/s (finds A).
+    SlowlyIncreasingSteer,
+    /// NHTSA fishhook: 6.5A at 720 deg/s, 250 ms, -6.5A held 3 s.
+    Fishhook,
+    /// NHTSA J-turn: 8A at 1000 deg/s, held.
+    JTurn,
+    /// ISO 4138 steady-state circular driving: 100 km/h, steering 4 deg/s to 100 deg.
+    SteadyCircle,
+    /// ISO 7401 step steer: 80 km/h, the angle of a 4 m/s2 steady state within 0.1 s.
+    IsoStepSteer,
+    /// ISO 7401 frequency response: a 0.2-2 Hz sweep at 80 km/h.
+    FrequencySweep,
+    /// A friction drop from mu 1.0 to 0.4 in a 0.6 g turn.
+    FrictionDrop,
+    /// Full drive torque from 20 km/h with the left and right wheels on mu 1.0 and 0.3.
+    SplitMu,
+    /// ISO 9816 power-off in a 0.7 g turn of 100 m radius.
+    ThrottleLift,
 }
 
 impl From<ScenarioArg> for ScenarioName {
@@ -141,6 +162,35 @@ impl From<ScenarioArg> for ScenarioName {
             ScenarioArg::Dlc => ScenarioName::Dlc,
             ScenarioArg::Profile => ScenarioName::Profile,
             ScenarioArg::Path => ScenarioName::Path,
+            ScenarioArg::SineWithDwell => ScenarioName::SineWithDwell,
+            ScenarioArg::SlowlyIncreasingSteer => ScenarioName::SlowlyIncreasingSteer,
+            ScenarioArg::Fishhook => ScenarioName::Fishhook,
+            ScenarioArg::JTurn => ScenarioName::JTurn,
+            ScenarioArg::SteadyCircle => ScenarioName::SteadyCircle,
+            ScenarioArg::IsoStepSteer => ScenarioName::IsoStepSteer,
+            ScenarioArg::FrequencySweep => ScenarioName::FrequencySweep,
+            ScenarioArg::FrictionDrop => ScenarioName::FrictionDrop,
+            ScenarioArg::SplitMu => ScenarioName::SplitMu,
+            ScenarioArg::ThrottleLift => ScenarioName::ThrottleLift,
+        }
+    }
+}
+
+/// `--direction`: which way a catalogue maneuver turns first.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum DirectionArg {
+    /// Left (counterclockwise) first.
+    #[default]
+    Left,
+    /// Right (clockwise) first.
+    Right,
+}
+
+impl From<DirectionArg> for Direction {
+    fn from(d: DirectionArg) -> Direction {
+        match d {
+            DirectionArg::Left => Direction::Left,
+            DirectionArg::Right => Direction::Right,
         }
     }
 }

@@ -11,4 +11,5 @@ pub mod safety_report;
 pub mod scenario;
 pub mod sim_ecu;
 pub mod simulate;
+pub mod suite;
 pub mod sweep;

@@ -7,6 +7,7 @@ use nalgebra::{Vector3, Vector4};
 use super::allocation::{nonpredictive_df, Weights};
 use super::block_solver::BlockTridiagonal;
 use super::coupled::{CoupledMpc, CycleData};
+use super::envelope::{linear_sideslip, Envelope, Motion};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
@@ -50,6 +51,8 @@ pub struct Controller {
     system: BlockTridiagonal<4>,
     /// The coupled MPC's workspace (boxed once at construction: it is large).
     coupled: Box<CoupledMpc>,
+    /// The stability envelope on r_d (beyond the paper).
+    envelope: Envelope,
     /// [s] motor time constant (the coupled MPC's free prediction).
     motor_tau_s: f64,
     status: ControllerStatus,
@@ -94,6 +97,7 @@ impl Controller {
             prediction: Prediction::default(),
             system: BlockTridiagonal::default(),
             coupled: Box::default(),
+            envelope: Envelope::default(),
             motor_tau_s: vehicle.motor_time_constant_s,
             status: ControllerStatus::default(),
             initialised: false,
@@ -131,6 +135,11 @@ impl Controller {
         &self.coupled
     }
 
+    /// The stability envelope and what it did in the last cycle.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
@@ -140,6 +149,7 @@ impl Controller {
     /// is the even split (rate limits still apply from the last request sent).
     pub fn reset(&mut self) {
         self.estimator.reset();
+        self.envelope.reset();
         self.df_prev = Vector4::zeros();
         self.coupled.clear_plan();
         if self.initialised {
@@ -184,7 +194,7 @@ impl Controller {
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
-        let (targets, gz_ref, cg) = self.high_level(&est, driver);
+        let (targets, gz_ref, cg) = self.high_level(&est, inputs, dt, driver);
         let r_d = targets.yaw_rate_ref;
 
         let low_speed = est.u_mps.abs() < self.params.min_control_speed_mps;
@@ -217,9 +227,15 @@ impl Controller {
         )
     }
 
-    /// High level: Eq 18 (r_d), Eq 17 (Gz*, corrected sign), Fx* from the driver, Fy* held;
-    /// with the C.G. forces of the estimate.
-    fn high_level(&self, est: &Estimate, driver: f64) -> (Targets, f64, Vector3<f64>) {
+    /// High level: Eq 18 (r_d) inside the stability envelope (beyond the paper), Eq 17 (Gz*,
+    /// corrected sign), Fx* from the driver, Fy* held; with the C.G. forces of the estimate.
+    fn high_level(
+        &mut self,
+        est: &Estimate,
+        inputs: &Inputs,
+        dt: f64,
+        driver: f64,
+    ) -> (Targets, f64, Vector3<f64>) {
         let g = self.geom;
         let r_d = desired_yaw_rate(
             est.delta_rad,
@@ -228,6 +244,12 @@ impl Controller {
             g.understeer_rad_per_mps2,
             est.mu,
         );
+        let r_d = if self.mode == Mode::Off {
+            r_d
+        } else {
+            let motion = self.motion(est, inputs);
+            self.envelope.limit(&self.params, r_d, &motion, dt)
+        };
         let gz_ref = yaw_moment_demand(self.params.yaw_gain, r_d, est.yaw_rate_radps);
         let cg = g.cg_forces(est.delta_rad, &est.fx_n, &est.fy_n);
         let targets = Targets {
@@ -238,9 +260,42 @@ impl Controller {
         (targets, gz_ref, cg)
     }
 
+    /// What the stability envelope reads from the sensors and the estimate.
+    fn motion(&self, est: &Estimate, inputs: &Inputs) -> Motion {
+        let g = self.geom;
+        let mu_reach = est.mu.min(est.mu_shown + self.params.envelope_mu_margin);
+        // The sensors as they are: the estimator's bias also takes up its tire model's error,
+        // and the envelope must not lean on that model (biases of a healthy IMU stay inside
+        // `envelope_bias_rate_radps`).
+        let ay = inputs.ay_mps2;
+        Motion {
+            u_mps: est.u_mps,
+            r_radps: est.yaw_rate_radps,
+            ay_mps2: ay,
+            du_dt_mps2: inputs.ax_mps2 + est.v_mps * est.yaw_rate_radps,
+            delta_rad: est.delta_rad,
+            beta_est_rad: est.beta_rad,
+            beta_lin_rad: linear_sideslip(
+                g.mass_kg,
+                g.lf_m,
+                g.lr_m,
+                g.cornering_stiffness_npr[2] + g.cornering_stiffness_npr[3],
+                ay,
+                est.u_mps.abs().max(1.0),
+            ),
+            reach_radps: self.params.envelope_moment_share
+                * mu_reach
+                * g.weight_n()
+                * g.half_track_m
+                / self.params.yaw_gain.max(1.0),
+            mu_reach,
+        }
+    }
+
     /// The estimator and the low level start afresh (the command is kept).
     fn restart(&mut self) {
         self.estimator.reset();
+        self.envelope.reset();
         self.df_prev = Vector4::zeros();
         self.coupled.clear_plan();
     }

@@ -59,6 +59,7 @@ use crate::can::map::{sensor_group, Output, SignalMap};
 use crate::can::status;
 use crate::can::{CanFrame, Network};
 use crate::control::{Controller, ControllerParams, Inputs, Mode, Outputs};
+use crate::safety::plausibility::WheelHistory;
 use crate::safety::{
     plausibility, Guard, SafetyParams, State, Supervisor, SupervisorInput, TxWhitelist,
 };
@@ -161,6 +162,8 @@ pub struct Gateway {
     tx: TxSide,
     safety: SafetyParams,
     wheel_radius_m: f64,
+    /// The wheel speeds of the motor status message's last period (its cross-check).
+    wheel_history: WheelHistory,
     /// [us] nominal control period (the first torque request message's cycle time).
     period_us: u64,
     /// [us] time of the last cycle.
@@ -194,7 +197,14 @@ impl Gateway {
             ..Default::default()
         };
         let period_us = torque.cycle_time_us().unwrap_or(ts_us);
+        // The motor speeds' message period in cycles, plus the cycle a frame may wait.
+        let motor_period_us = map
+            .input(crate::can::map::Input::MotorSpeedFl)
+            .and_then(|b| network.messages[b.message].cycle_time_us())
+            .unwrap_or(period_us);
+        let history = (motor_period_us.div_ceil(period_us.max(1)) as usize).saturating_add(1);
         Ok(Gateway {
+            wheel_history: WheelHistory::new(history),
             schedule: Schedule::new(period_us, rx.periods_us()),
             supervisor: Supervisor::new(&params.safety, *tx.whitelist()),
             correction: Correction::new(Controller::new(&params.vehicle, &params.controller, mode)),
@@ -257,7 +267,9 @@ impl Gateway {
         let dt_s = self.dt_s(now_us);
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
         let mut inputs = self.rx.inputs(&self.network, dt_s);
-        let findings = plausibility::check(&inputs, &self.safety, self.wheel_radius_m);
+        let band = self.wheel_history.band(&inputs.wheel_speed_radps);
+        self.wheel_history.push(&inputs.wheel_speed_radps);
+        let findings = plausibility::check_aged(&inputs, &self.safety, self.wheel_radius_m, &band);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {
             dt_s,

@@ -1,0 +1,440 @@
+//! Beyond the paper: a stability envelope on the yaw-rate reference, in the body sideslip
+//! and its rate (the beta / beta-rate phase plane), closed form (docs/stability.md derives it
+//! and plots where it acts).
+//!
+//! Eq 18 bounds the reference r_d by mu g / u with the friction the controller is told. Told
+//! a friction the road does not have, or simply tracking the linear car's yaw rate past the
+//! tires' limit, the controller asks for more yaw than the lateral force supports; the rear
+//! axle runs past its peak and the car slides further than the passive car would. The
+//! envelope bounds r_d by what the car is doing, with three closed-form pieces:
+//!
+//! * **The sideslip rate is kinematic**: beta' = a_y / u - r - beta u' / u (from
+//!   v' = a_y - u r), measured by the IMU and the wheel speeds whatever the road, taken as the
+//!   sensors give it (not corrected by the estimator's bias, which also takes up its tire
+//!   model's error).
+//! * **The linear car's sideslip** at the lateral acceleration the car has now,
+//!   beta_lin = (L_r / u^2 - m L_f / (L C_r)) a_y: the steady state of the bicycle model Eq 18
+//!   is built on (the rear axle's slip angle with its cornering stiffness). No friction enters
+//!   it; an understeering car at its front tires' limit runs a little past it (the passive
+//!   SUV: -3.5 deg at 0.9 g and 100 km/h where beta_lin is -1.7 deg), and more is rotation the
+//!   controller added.
+//! * **The band** |beta' + c1 (beta - beta_lin)| <= c2 of the phase plane, c1 = c2 / dbeta,
+//!   is invariant and attracting for |beta - beta_lin| <= dbeta: inside it, beta' has the
+//!   sign that brings beta back once it is more than dbeta past beta_lin, at the rate c1, and
+//!   at the linear car's sideslip it lets beta change at up to c2 (a turn-in, a lane change).
+//!   With the yaw loop tracking r_d (r = r_d) the band is a bound on the reference,
+//!   a_y / u + c1 (beta - beta_lin) - c2 <= r_d <= a_y / u + c1 (beta - beta_lin) + c2;
+//!   past it, the clamped reference is below (above) the yaw rate and Eq 17 turns the error
+//!   into a moment that takes yaw out of the slide.
+//!
+//! beta is a complementary filter: the integral of the measured beta' (less the offset the
+//! sensors show while the car goes straight, where beta' is zero), pulled towards the
+//! estimator's sideslip (a tire model with the friction it is told) only while |beta'|
+//! (low-passed over 0.25 s) is within what sensor biases could show. A slide the estimator
+//! misses because the friction reads high is integrated whole; in a steady state the
+//! estimate takes over, so that what is left of a bias cannot build up a sideslip.
+//!
+//! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
+//! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
+//! friction the car has shown plus a margin), so that a large error does not ask the motors
+//! for torque no tire transmits (the wheels would spin and the wheel-speed cross-check drop
+//! the control).
+//!
+//! Allocation-free, O(1), deterministic.
+
+use super::params::ControllerParams;
+
+/// [s] time constant of the low-pass on the sideslip rate that decides the washout.
+const RATE_FILTER_S: f64 = 0.25;
+/// [m/s2], [rad/s] the car goes straight: |a_y| and |r| below these (a healthy IMU's biases,
+/// 0.3 m/s2 and 1 deg/s, stay inside).
+const STRAIGHT_AY_MPS2: f64 = 0.5;
+/// See [`STRAIGHT_AY_MPS2`].
+const STRAIGHT_R_RADPS: f64 = 0.03;
+/// [rad] and the road wheels straight (0.2 deg, 3 deg at the steering wheel).
+const STRAIGHT_DELTA_RAD: f64 = 0.0035;
+/// [s] time constant of the straight-ahead bias learning.
+const BIAS_LEARN_S: f64 = 0.5;
+
+/// The envelope's state: the kinematic sideslip.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Envelope {
+    /// [rad] integral of a_y / u - r (with the bias-band washout).
+    beta_kin_rad: f64,
+    /// [rad/s] the sideslip rate, low-passed (what the washout decision reads: a bias is
+    /// steady, the sensors' noise is not).
+    rate_lp_radps: f64,
+    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight.
+    rate_bias_radps: f64,
+    /// What the last cycle did.
+    last: EnvelopeReport,
+}
+
+/// What the envelope did in one cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EnvelopeReport {
+    /// [rad] the sideslip it used.
+    pub beta_rad: f64,
+    /// [rad] the linear car's steady sideslip at this lateral acceleration.
+    pub beta_lin_rad: f64,
+    /// [rad/s] the measured sideslip rate a_y / u - r.
+    pub beta_rate_radps: f64,
+    /// [rad/s] the band on r_d.
+    pub lower_radps: f64,
+    /// See `lower_radps`.
+    pub upper_radps: f64,
+    /// The reference was clamped.
+    pub active: bool,
+}
+
+/// One cycle's measurements and the car's constants the envelope reads.
+#[derive(Clone, Copy, Debug)]
+pub struct Motion {
+    /// [m/s] forward speed.
+    pub u_mps: f64,
+    /// [rad/s] measured yaw rate.
+    pub r_radps: f64,
+    /// [m/s2] measured lateral acceleration.
+    pub ay_mps2: f64,
+    /// [m/s2] the forward speed's rate du/dt = a_x + v r.
+    pub du_dt_mps2: f64,
+    /// [rad] the road-wheel angle.
+    pub delta_rad: f64,
+    /// [rad] the estimator's sideslip.
+    pub beta_est_rad: f64,
+    /// [rad] the linear car's steady sideslip at `ay_mps2` ([`linear_sideslip`]).
+    pub beta_lin_rad: f64,
+    /// [rad/s] how far from the yaw rate the reference may lie (infinite: no bound).
+    pub reach_radps: f64,
+    /// [-] the friction the car has shown plus a margin (at most the one in use).
+    pub mu_reach: f64,
+}
+
+/// [rad] the steady-state sideslip of the linear bicycle model at lateral acceleration
+/// `ay` [m/s2] and speed `u` [m/s]: (L_r / u^2 - m L_f / (L C_r)) a_y, for mass `mass_kg`,
+/// C.G. to axles `lf_m`, `lr_m` and rear axle cornering stiffness `rear_npr` [N/rad].
+pub fn linear_sideslip(mass_kg: f64, lf_m: f64, lr_m: f64, rear_npr: f64, ay: f64, u: f64) -> f64 {
+    let l = lf_m + lr_m;
+    (lr_m / (u * u) - mass_kg * lf_m / (l * rear_npr)) * ay
+}
+
+/// [rad/s] how fast the sideslip may move away from the linear car's, for a sideslip `e`
+/// [rad] already that far on the same side (negative: the other side): c2 while it is on the
+/// other side, shrinking to zero at the margin `dbeta`, and past the margin a recovery
+/// demand of `c1` per radian of excess (negative: the sideslip must come back).
+pub fn allowance(e: f64, c2: f64, dbeta: f64, c1: f64) -> f64 {
+    if e >= 0.0 {
+        c2
+    } else if e > -dbeta {
+        c2 * (1.0 + e / dbeta)
+    } else {
+        c1 * (e + dbeta)
+    }
+}
+
+/// The band [`lower`, `upper`] kept within `reach` of the yaw rate `r`; where the band lies
+/// beyond it, its near edge.
+fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
+    let (lo_r, hi_r) = (r - reach, r + reach);
+    if upper < lo_r {
+        (lo_r, lo_r)
+    } else if lower > hi_r {
+        (hi_r, hi_r)
+    } else {
+        (lower.max(lo_r), upper.min(hi_r))
+    }
+}
+
+impl Envelope {
+    /// Forget the kinematic sideslip.
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// What the last cycle did.
+    pub fn report(&self) -> &EnvelopeReport {
+        &self.last
+    }
+
+    /// [rad/s] the reference `r_d` clamped to the band for the motion `m`, over a cycle of
+    /// `dt` [s]. Below `min_control_speed_mps` (or with the envelope off) `r_d` passes and
+    /// the kinematic sideslip decays.
+    pub fn limit(&mut self, p: &ControllerParams, r_d: f64, m: &Motion, dt: f64) -> f64 {
+        let washout = (dt / p.envelope_washout_s).min(1.0);
+        if !p.envelope || m.u_mps.abs() < p.min_control_speed_mps {
+            self.beta_kin_rad *= 1.0 - washout;
+            self.last = EnvelopeReport::default();
+            return r_d;
+        }
+        // beta' = v' / u - v u' / u^2 with v' = a_y - u r (small angles).
+        let raw = m.ay_mps2 / m.u_mps - m.r_radps;
+        // Straight ahead the true rate is zero: what the sensors show then is their bias.
+        let straight = m.ay_mps2.abs() < STRAIGHT_AY_MPS2
+            && m.r_radps.abs() < STRAIGHT_R_RADPS
+            && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
+        if straight {
+            self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+        }
+        let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
+        self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
+        let leak = if self.rate_lp_radps.abs() <= p.envelope_bias_rate_radps {
+            washout
+        } else {
+            0.0
+        };
+        // A complementary filter: the kinematic rate integrated, pulled towards the
+        // estimator's sideslip only while the car is in a steady state.
+        self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        let beta = self.beta_kin_rad;
+        // The sideslip rate the tires can make, and take back, scales with the friction the
+        // car has shown (plus a margin, capped at the dry road's).
+        let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
+        let allow = |e: f64| {
+            allowance(
+                e,
+                c2,
+                p.envelope_beta_margin_rad,
+                p.envelope_beta_gain_per_s,
+            )
+        };
+        let e = beta - m.beta_lin_rad;
+        let kinematic = m.ay_mps2 / m.u_mps;
+        // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
+        let mut upper = kinematic + allow(e);
+        let mut lower = kinematic - allow(-e);
+        if lower > upper {
+            // Past the margin the recovery demand wins over the push allowance.
+            if e > 0.0 {
+                upper = lower;
+            } else {
+                lower = upper;
+            }
+        }
+        // While the car slides outward past the linear car's sideslip (beta' beyond what a
+        // bias shows, in the turn's sense), no reference asks for more yaw than it has.
+        let turn = m.ay_mps2.signum();
+        let sliding = self.rate_lp_radps * turn < -p.envelope_bias_rate_radps
+            && (beta - m.beta_lin_rad) * turn < 0.0;
+        if sliding && p.envelope_no_push_while_sliding {
+            if turn > 0.0 {
+                upper = upper.min(m.r_radps);
+            } else {
+                lower = lower.max(m.r_radps);
+            }
+            if lower > upper {
+                (lower, upper) = (upper, upper);
+            }
+        }
+        let (lower, upper) = within_reach(lower, upper, m.r_radps, m.reach_radps);
+        let out = r_d.clamp(lower, upper);
+        self.last = EnvelopeReport {
+            beta_rad: beta,
+            beta_lin_rad: m.beta_lin_rad,
+            beta_rate_radps: rate,
+            lower_radps: lower,
+            upper_radps: upper,
+            active: out != r_d,
+        };
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> ControllerParams {
+        ControllerParams {
+            envelope: true,
+            envelope_beta_rate_radps: 2f64.to_radians(),
+            envelope_beta_margin_rad: 1f64.to_radians(),
+            envelope_washout_s: 1.0,
+            envelope_bias_rate_radps: 0.5f64.to_radians(),
+            ..ControllerParams::default()
+        }
+    }
+
+    fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
+        Motion {
+            u_mps: 20.0,
+            r_radps: r,
+            ay_mps2: ay,
+            du_dt_mps2: 0.0,
+            delta_rad: 0.05,
+            beta_est_rad: beta,
+            beta_lin_rad: beta_lin,
+            reach_radps: f64::INFINITY,
+            mu_reach: 1.0,
+        }
+    }
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    #[test]
+    fn linear_sideslip_by_hand() {
+        // m 2000, lf 1.2, lr 1.6, rear axle 100 kN/rad; a_y 4 m/s2 at 20 m/s:
+        // 1.6 * 4 / 400 - 2000 * 1.2 * 4 / (2.8 * 100000) = 0.016 - 0.034286.
+        let b = linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, 4.0, 20.0);
+        assert!((b - (0.016 - 9600.0 / 280_000.0)).abs() < 1e-12, "{b}");
+        assert_eq!(linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, -4.0, 20.0), -b);
+    }
+
+    /// `n` cycles of `m` (the complementary filter settles on a steady motion).
+    fn settle(e: &mut Envelope, p: &ControllerParams, m: &Motion, n: usize) {
+        for _ in 0..n {
+            e.limit(p, m.r_radps, m, 0.005);
+        }
+    }
+
+    #[test]
+    fn allowance_by_hand() {
+        // c2 2 deg/s, dbeta 1 deg, c1 2 1/s.
+        let (c2, db, c1) = (2.0 * DEG, 1.0 * DEG, 2.0);
+        assert_eq!(allowance(0.5 * DEG, c2, db, c1), c2);
+        assert_eq!(allowance(0.0, c2, db, c1), c2);
+        assert!((allowance(-0.5 * DEG, c2, db, c1) - 1.0 * DEG).abs() < 1e-15);
+        assert!(allowance(-DEG, c2, db, c1).abs() < 1e-15);
+        // 2 deg past the margin: 2 * (-1 deg) per second back.
+        assert!((allowance(-2.0 * DEG, c2, db, c1) + 2.0 * DEG).abs() < 1e-15);
+    }
+
+    #[test]
+    fn inside_the_band_the_reference_passes() {
+        let p = params();
+        let mut e = Envelope::default();
+        // Steady left turn at the linear car's sideslip: once the filter has settled on it,
+        // the band is a_y / u +- c2 (2 deg/s).
+        let m = motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
+        assert_eq!(e.limit(&p, 0.21, &m, 0.005), 0.21);
+        let rep = *e.report();
+        assert!(!rep.active);
+        assert!((rep.beta_rad + 2.0 * DEG).abs() < 1e-5, "{rep:?}");
+        assert!(
+            (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
+            "{rep:?}"
+        );
+        assert!(
+            (rep.lower_radps - (0.2 - 2.0 * DEG)).abs() < 1e-5,
+            "{rep:?}"
+        );
+    }
+
+    #[test]
+    fn past_the_linear_cars_sideslip_the_reference_is_below_the_yaw_rate() {
+        let p = params();
+        // Oversteer in a left turn, settled: beta -6 deg where the linear car runs at -2,
+        // 3 deg past the margin; upper = a_y / u + c1 (-3 deg) = 0.2 - 6 deg: a clockwise
+        // demand below the yaw rate.
+        let mut e = Envelope::default();
+        let m = motion(0.2, 4.0, -6.0 * DEG, -2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
+        let r = e.limit(&p, 0.3, &m, 0.005);
+        assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
+        assert!(r < m.r_radps && e.report().active);
+        // Mirror image: a right turn.
+        let mut e = Envelope::default();
+        let m = motion(-0.2, -4.0, 6.0 * DEG, 2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
+        let r = e.limit(&p, -0.3, &m, 0.005);
+        assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
+        // Less sideslip than the linear car, 1 deg past the margin: the band is symmetric and
+        // asks the car to rotate towards it, r_d = a_y / u + c1 (1 deg) = a_y / u + c2 here,
+        // whatever the reference asked.
+        let mut u = Envelope::default();
+        let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
+        settle(&mut u, &p, &m, 2000);
+        for r_d in [0.15, 0.23, 0.3] {
+            assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_slide_the_estimator_misses_is_integrated_from_the_sensors() {
+        let p = params();
+        let mut e = Envelope::default();
+        // The estimator says beta 0 while the yaw rate runs 0.1 rad/s ahead of a_y / u for
+        // 0.5 s: the kinematic sideslip reaches -0.1 * 0.5, no washout (a slide).
+        let m = motion(0.3, 4.0, 0.0, 0.0);
+        for _ in 0..100 {
+            e.limit(&p, 0.3, &m, 0.005);
+        }
+        assert!(
+            (e.report().beta_rad + 0.05).abs() < 1e-4,
+            "{:?}",
+            e.report()
+        );
+        assert!(e.report().active);
+        // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T.
+        let mut b = Envelope::default();
+        let biased = motion(0.2 + 0.3 * DEG, 4.0, 0.0, 0.0);
+        for _ in 0..2000 {
+            b.limit(&p, 0.2, &biased, 0.005);
+        }
+        assert!((b.report().beta_rad + 0.3 * DEG).abs() < 1e-4);
+        // Off, or below the control speed: the reference passes.
+        let off = ControllerParams {
+            envelope: false,
+            ..p.clone()
+        };
+        assert_eq!(e.limit(&off, 0.3, &m, 0.005), 0.3);
+        let slow = Motion { u_mps: 1.0, ..m };
+        assert_eq!(e.limit(&p, 0.3, &slow, 0.005), 0.3);
+        e.reset();
+        assert_eq!(e.report(), &EnvelopeReport::default());
+    }
+
+    #[test]
+    fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
+        let p = params();
+        let mut e = Envelope::default();
+        // Straight ahead with a yaw-rate bias of 0.3 deg/s: the sensors show beta' = -0.3
+        // deg/s; learnt as their offset, the rate the envelope reads goes to zero.
+        let straight = Motion {
+            delta_rad: 0.0,
+            ..motion(0.3 * DEG, 0.0, 0.0, 0.0)
+        };
+        settle(&mut e, &p, &straight, 1000);
+        assert!(e.report().beta_rate_radps.abs() < 1e-6, "{:?}", e.report());
+        // A left turn in which the car slides outward past the linear car's sideslip
+        // (beta' -0.02 rad/s for 0.3 s): no reference above the yaw rate it has.
+        let mut s = Envelope::default();
+        let m = motion(0.22, 4.0, 0.0, 0.0);
+        for _ in 0..60 {
+            s.limit(&p, 0.35, &m, 0.005);
+        }
+        assert!((s.limit(&p, 0.35, &m, 0.005) - m.r_radps).abs() < 1e-12);
+        let off = ControllerParams {
+            envelope_no_push_while_sliding: false,
+            ..p.clone()
+        };
+        let mut t = Envelope::default();
+        for _ in 0..60 {
+            t.limit(&off, 0.35, &m, 0.005);
+        }
+        // Without that rule, early in the slide the band still allows a push.
+        assert!(
+            t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
+            "{:?}",
+            t.report()
+        );
+    }
+
+    #[test]
+    fn the_reference_stays_within_reach_of_the_yaw_rate() {
+        let p = params();
+        let mut e = Envelope::default();
+        // Understeer with room in the sideslip band, but only 0.05 rad/s of reach.
+        let m = Motion {
+            reach_radps: 0.05,
+            ..motion(0.15, 4.0, 0.0, -2.0 * DEG)
+        };
+        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.2).abs() < 1e-12);
+        // A slide whose band lies beyond the reach: its near edge, r - reach.
+        let m = Motion {
+            reach_radps: 0.05,
+            ..motion(0.4, 4.0, -15.0 * DEG, -2.0 * DEG)
+        };
+        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.35).abs() < 1e-12);
+    }
+}
