@@ -471,8 +471,12 @@ fn motor_wheel_speed_limit() {
                 i.motor_speed_radps[2] = w + d;
                 i
             };
-            let spec =
-                |d: f64| (with(d).motor_speed_radps[2] - w).abs() <= p.motor_wheel_speed_tol_radps;
+            // The motor speed within the band [w - tol, w + tol] its wheel spanned.
+            let tol = p.motor_wheel_speed_tol_radps;
+            let spec = |d: f64| {
+                let m = with(d).motor_speed_radps[2];
+                m >= w - tol && m <= w + tol
+            };
             let at = flip(0.0, 100.0, spec);
             let what = format!("{name}: motor {w} rad/s + d within the tolerance");
             boundary(&what, at, [true, true, false], |d| {
