@@ -31,6 +31,10 @@
 //!
 //! [`gateway_active`] returns the counts, so that the proptest runs assert the share of
 //! ACTIVE cycles as well.
+//!
+//! Why this is long: the rig (the vehicle, the faults the bytes inject) and the oracle's
+//! rules read and write one state per cycle (what was injected when, what the gateway must
+//! have seen); split over files, every rule would take that whole state as an argument.
 
 use std::sync::OnceLock;
 

@@ -10,6 +10,9 @@
 //! `recovery_frames`-th good frame, invalid from a counter score of `counter_score_max`; a
 //! cross-check counts from its `plausibility_debounce_cycles`-th failing cycle; DEGRADED
 //! returns to ACTIVE on the `recovery_cycles`-th good cycle.
+//!
+//! Why this is long: one case per limit of the `[safety]` table, each a tick inside and a
+//! tick outside; the file reads as the table does, limit after limit.
 
 use tvgw::can::map::sensor_group;
 use tvgw::can::Bus;
