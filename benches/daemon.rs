@@ -10,6 +10,8 @@
 //! measure the machine's load too. The load average is printed with each round; compare
 //! builds by running them interleaved on the same machine. `cargo bench --bench daemon`.
 
+mod support;
+
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -26,18 +28,7 @@ use tvgw::sim::closed_loop::SimVehicle;
 use tvgw::sim::realtime::{self, VehicleOptions};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 
-fn env_or(name: &str, default: f64) -> f64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
-}
+use support::{env_or, load_average};
 
 /// One round: the daemon's summary.
 fn round(cfg: &Config, net: &Network, map: &SignalMap, duration_s: f64) -> StatsSummary {

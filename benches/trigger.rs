@@ -19,6 +19,8 @@
 //! `cargo bench --bench trigger`; `TVGW_BENCH_TRIGGER_S` seconds per round (default 6),
 //! `TVGW_BENCH_TRIGGER_ROUNDS` rounds per trigger (default 2).
 
+mod support;
+
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -28,7 +30,6 @@ use tvgw::can::Network;
 use tvgw::config::Config;
 use tvgw::control::Mode;
 use tvgw::daemon::stats::StatsSummary;
-use tvgw::daemon::systemd::Systemd;
 use tvgw::daemon::{self, DaemonOptions};
 use tvgw::gateway::{Gateway, TriggerMode};
 use tvgw::rt::{loopback, Transport};
@@ -36,23 +37,12 @@ use tvgw::sim::closed_loop::{self, RunResult, SimVehicle};
 use tvgw::sim::driver::SteerProfile;
 use tvgw::sim::realtime::{self, VehicleOptions};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
+
+use support::{env_or, load_average};
 use tvgw::vehicle::G;
 
 const TRIGGERS: [TriggerMode; 2] = [TriggerMode::Deadline, TriggerMode::Data];
 const MODE: Mode = Mode::MpcCoupled;
-
-fn env_or(name: &str, default: f64) -> f64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
-}
 
 /// Sine with dwell: 0.7 Hz from t = 1 s, held for 0.5 s at the second peak, then the last
 /// quarter period back to zero; amplitude [deg] of the steering wheel.
@@ -232,17 +222,7 @@ fn daemon_round(
     params.trigger = t;
     let daemon = {
         let stop = stop.clone();
-        std::thread::spawn(move || {
-            let opts = DaemonOptions {
-                params,
-                stats: false,
-                recorder: None,
-                stop,
-                max_cycles: None,
-                systemd: Systemd::from_env(),
-            };
-            daemon::run(gw, ecu, opts)
-        })
+        std::thread::spawn(move || daemon::run(gw, ecu, DaemonOptions::new(params, stop)))
     };
     let opts = VehicleOptions {
         wait_s: 10.0,
