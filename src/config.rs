@@ -353,6 +353,20 @@ mod tests {
         assert_eq!(cfg.plant, d);
     }
 
+    /// A configuration file that leaves a section out gets the same values as the embedded
+    /// one: a partial file (say, only `[gateway]`) must not run another controller than
+    /// `tvgw replay` and `simulate` run without a file, or a replay no longer reproduces the
+    /// daemon's torque requests bit for bit.
+    #[test]
+    fn a_file_without_a_section_gets_the_embedded_values() {
+        let empty = Config::from_toml_str("", "empty.toml").unwrap();
+        let embedded = Config::embedded();
+        assert_eq!(empty.vehicle, embedded.vehicle);
+        assert_eq!(empty.controller, embedded.controller);
+        assert_eq!(empty.safety, embedded.safety);
+        assert_eq!(empty.gateway, embedded.gateway);
+    }
+
     #[test]
     fn a_missing_file_is_named() {
         let e = load_dbc(Some(Path::new("/nonexistent/x.dbc")))
