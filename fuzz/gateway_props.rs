@@ -189,6 +189,10 @@ enum Tamper {
 struct Track {
     /// An input the controller needs (not the optional friction estimate).
     needed: bool,
+    /// The sensor groups of its inputs (`can::map::sensor_group`): the safety concept judges
+    /// validity per group, so a refused or stale message hides the range findings of every
+    /// message of its group (the four motor-status messages are one group).
+    group: u32,
     /// [us] stale limit: `stale_after_periods` cycle times.
     stale_us: u64,
     /// [cycles] its recovery window ([`recovery_window`]).
@@ -420,17 +424,19 @@ impl Rig {
         };
         let friction = message(Input::FrictionCoeff);
         let mut input_message = [0; 32];
-        let mut tracks = [None; MAX_MSGS];
+        let mut tracks: [Option<Track>; MAX_MSGS] = [None; MAX_MSGS];
         let (mut tracked, mut n_tracked) = ([0; MAX_MSGS], 0);
         for &i in Input::ALL {
             let m = message(i);
             input_message[i.index()] = m;
-            if tracks[m].is_some() {
+            if let Some(t) = tracks[m].as_mut() {
+                t.group |= i.sensor_group();
                 continue;
             }
             let period = net.messages[m].cycle_time_us().expect("cycle time");
             tracks[m] = Some(Track {
                 needed: m != friction,
+                group: i.sensor_group(),
                 stale_us: (period as f64 * p.stale_after_periods).round() as u64,
                 window: recovery_window(period, p),
                 last_good_us: 0,
@@ -872,6 +878,17 @@ impl Rig {
         let mut quiet_from = self.quiet_from;
         let (mut detect, mut implausible, mut motor) = (0, false, false);
         let mut recovering = false;
+        // The groups with a message stale or refused in this cycle: a range finding there is
+        // not reported (`safety::supervisor`: a finding on a group whose messages are already
+        // invalid is not reported again).
+        let mut invalid_groups = 0;
+        for k in 0..self.n_tracked {
+            let m = self.tracked[k];
+            let tr = self.track(m);
+            if t.saturating_sub(tr.last_good_us) >= tr.stale_us || tr.refused != 0 {
+                invalid_groups |= tr.group;
+            }
+        }
         for k in 0..self.n_tracked {
             let m = self.tracked[k];
             let tr = self.track(m);
@@ -885,7 +902,7 @@ impl Rig {
                 continue;
             }
             let s = tr.stored;
-            if s & carried::RANGE != 0 {
+            if s & carried::RANGE != 0 && tr.group & invalid_groups == 0 {
                 bits |= status::FAULT_RANGE;
             }
             // The brake counts only while the driver's inputs are trusted: a stale, refused

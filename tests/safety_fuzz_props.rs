@@ -315,6 +315,16 @@ fn gateway_share_of_active_cycles_with_sparse_faults() {
     }
 }
 
+/// Found by `gateway_with_frequent_faults`: a CHECKSUM refused on one motor-status message in
+/// the cycle where another motor reports a torque out of range. The four motor messages are one
+/// sensor group, and a finding on a group whose messages are invalid this cycle is not
+/// reported (FAULTS says CRC, not CRC and RANGE); the oracle judged per message.
+#[test]
+fn a_refused_motor_frame_hides_another_motors_range_finding_in_that_cycle() {
+    let mut rng = xorshift(6_286_972_802_271_637_914);
+    props::gateway_active(&gateway_input(0, 160, 0.1, &mut rng));
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
 
