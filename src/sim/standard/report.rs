@@ -119,7 +119,7 @@ pub fn criteria_table(v: &VehicleRuns, entrants: &[Entrant]) -> String {
         );
         for runs in &v.entrants {
             let (pass, n, worst, _) = cell(runs, &row);
-            let mark = if pass == n { "pass" } else { "**FAIL**" };
+            let mark = mark(pass == n);
             let _ = write!(s, " {mark} {pass}/{n} ({}) |", num(worst));
         }
         s.push('\n');
@@ -164,11 +164,7 @@ fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
         verdicts
             .iter()
             .map(|x| {
-                let mark = if x.beta_above_passive == 0 {
-                    "pass"
-                } else {
-                    "**FAIL**"
-                };
+                let mark = mark(x.beta_above_passive == 0);
                 format!(
                     "{mark} {} over (worst {:+.2} deg)",
                     x.beta_above_passive,
@@ -183,11 +179,7 @@ fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
         verdicts
             .iter()
             .map(|x| {
-                let mark = if x.unstable_where_table4_stable == 0 {
-                    "pass"
-                } else {
-                    "**FAIL**"
-                };
+                let mark = mark(x.unstable_where_table4_stable == 0);
                 format!("{mark} {}", x.unstable_where_table4_stable)
             })
             .collect(),
@@ -207,7 +199,7 @@ fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
                 .iter()
                 .map(|l| {
                     let ratio = l / best_ref;
-                    let mark = if ratio >= 1.10 { "pass" } else { "**FAIL**" };
+                    let mark = mark(ratio >= 1.10);
                     format!("{mark} {} ({ratio:.3})", num(*l))
                 })
                 .collect(),
@@ -307,6 +299,15 @@ pub fn write_runs_csv<W: std::io::Write>(
         }
     }
     w.flush()
+}
+
+/// A table cell's verdict: a failed criterion stands out in bold.
+fn mark(pass: bool) -> &'static str {
+    if pass {
+        "pass"
+    } else {
+        "**FAIL**"
+    }
 }
 
 #[cfg(test)]
