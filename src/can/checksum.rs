@@ -88,12 +88,9 @@ pub static CRC8_H2F: Crc<8> = Crc::new(0x2F, 0xFF, 0xFF);
 /// CRC-16/CCITT-FALSE (CRC-16/IBM-3740): AUTOSAR E2E Profile 5.
 pub static CRC16_CCITT_FALSE: Crc<16> = Crc::new(0x1021, 0xFFFF, 0x0000);
 
+/// The low `width` bits (1 to 31; the callers pass 1 to 16).
 fn mask(width: u32) -> u32 {
-    if width >= 32 {
-        u32::MAX
-    } else {
-        (1 << width) - 1
-    }
+    (1 << width) - 1
 }
 
 /// XOR of `bytes` folded to `width` bits (1 to 8).

@@ -403,24 +403,26 @@ impl Scheme {
                 let reg = crc_over(c, c.start(), data, cs.skip);
                 c.finish(c.step(c.step(reg, lo), hi))
             }
-            Algorithm::Xor | Algorithm::NibbleSum | Algorithm::BitCountXor { .. } => {
-                // The payload with the checksum (and unless covered, the counter) as 0.
-                let mut buf = [0u8; MAX_PAYLOAD];
-                let buf = &mut buf[..data.len()];
-                buf.copy_from_slice(data);
-                cs.fields.write(msg, buf, 0);
-                if let (Some(c), false) = (&self.counter, cs.covers_counter) {
-                    c.fields.write(msg, buf, 0);
-                }
-                let bytes = buf.iter().copied();
-                u16::from(match cs.algorithm {
-                    Algorithm::Xor => xor_fold(bytes, w),
-                    Algorithm::NibbleSum => nibble_sum_complement(bytes, w),
-                    Algorithm::BitCountXor { constant } => bit_count_xor(bytes, constant, w),
-                    _ => 0,
-                })
+            Algorithm::Xor => u16::from(xor_fold(self.simple_input(cs, msg, data), w)),
+            Algorithm::NibbleSum => {
+                u16::from(nibble_sum_complement(self.simple_input(cs, msg, data), w))
+            }
+            Algorithm::BitCountXor { constant } => {
+                u16::from(bit_count_xor(self.simple_input(cs, msg, data), constant, w))
             }
         }
+    }
+
+    /// What a simple checksum is computed over: the payload with the checksum (and unless
+    /// covered, the counter) as 0.
+    fn simple_input(&self, cs: &Checksum, msg: &Message, data: &[u8]) -> impl Iterator<Item = u8> {
+        let mut buf = [0u8; MAX_PAYLOAD];
+        buf[..data.len()].copy_from_slice(data);
+        cs.fields.write(msg, &mut buf[..data.len()], 0);
+        if let (Some(c), false) = (&self.counter, cs.covers_counter) {
+            c.fields.write(msg, &mut buf[..data.len()], 0);
+        }
+        buf.into_iter().take(data.len())
     }
 }
 

@@ -484,3 +484,164 @@ fn schemes_that_cannot_work_are_refused_with_the_reason() {
     assert_eq!(Scheme::NONE.verify(m, &[0; 8]), Ok(None));
     assert!(!Scheme::NONE.is_complete());
 }
+
+/// A message whose signals do not all fit a counter or a checksum: an 8-bit CRC, a 4-bit
+/// counter and data-ID nibble, a 12-bit and a 6-bit value, a data byte.
+fn odd_fields() -> Network {
+    message(
+        8,
+        " SG_ CRC : 0|8@1+ (1,0) [0|255] \"\" A\n\
+          SG_ CNT : 8|4@1+ (1,0) [0|15] \"\" A\n\
+          SG_ NIB : 12|4@1+ (1,0) [0|15] \"\" A\n\
+          SG_ WIDE : 16|12@1+ (1,0) [0|4095] \"\" A\n\
+          SG_ SIX : 28|6@1+ (1,0) [0|63] \"\" A\n\
+          SG_ DATA : 40|8@1+ (1,0) [0|255] \"\" A\n",
+    )
+}
+
+#[test]
+fn fields_that_cannot_hold_one_value_are_refused_with_the_reason() {
+    let net = odd_fields();
+    let m = &net.messages[0];
+    let [crc, cnt, nib, wide, six, data] =
+        ["CRC", "CNT", "NIB", "WIDE", "SIX", "DATA"].map(|n| idx(m, n));
+    for none_or_five in [&[][..], &[crc, cnt, nib, six, data]] {
+        let e = Fields::new(m, none_or_five).unwrap_err();
+        assert_eq!(e, "needs 1 to 4 signals");
+    }
+    assert_eq!(
+        Fields::new(m, &[99]).unwrap_err(),
+        "signal #99 is not in message M"
+    );
+    assert_eq!(
+        Fields::new(m, &[cnt, nib, cnt]).unwrap_err(),
+        "signal CNT is named twice"
+    );
+    // 16 bits together are the most; 18 are refused.
+    assert_eq!(Fields::new(m, &[wide, cnt]).unwrap().width(), 16);
+    assert_eq!(
+        Fields::new(m, &[wide, six]).unwrap_err(),
+        "18 bits: at most 16"
+    );
+    let three = Fields::new(m, &[six, nib, cnt]).unwrap();
+    assert_eq!(three.width(), 14);
+    assert_eq!(three.signals().collect::<Vec<_>>(), [six, nib, cnt]);
+}
+
+#[test]
+fn schemes_with_a_part_in_the_wrong_place_are_refused_with_the_reason() {
+    let net = odd_fields();
+    let m = &net.messages[0];
+    let [crc, cnt, nib, wide, six, data] =
+        ["CRC", "CNT", "NIB", "WIDE", "SIX", "DATA"].map(|n| idx(m, n));
+    let on = |signals: &[usize], modulus| Counter {
+        fields: Fields::new(m, signals).unwrap(),
+        modulus,
+        step: 1,
+    };
+    let p1 = |mode, nibble| Algorithm::Profile1 {
+        data_id: 0x123,
+        mode,
+        nibble,
+    };
+    let err = |counter, alg| Scheme::new(m, counter, Some((&[crc][..], alg, false))).unwrap_err();
+    assert_eq!(
+        Scheme::new(m, Some(on(&[wide], 16)), None).unwrap_err(),
+        "the counter has 12 bits: at most 8"
+    );
+    assert_eq!(
+        err(None, p1(DataIdMode::Alternating, None)),
+        "data-ID mode alternating needs a counter"
+    );
+    assert_eq!(
+        err(
+            Some(on(&[cnt], 15)),
+            p1(DataIdMode::Nibble, Some(six as u16))
+        ),
+        "the data-ID nibble signal must have 4 bits"
+    );
+    assert_eq!(
+        err(Some(on(&[cnt], 15)), p1(DataIdMode::Nibble, None)),
+        "data-ID mode nibble needs its data_id_nibble signal"
+    );
+    assert_eq!(
+        err(Some(on(&[cnt], 15)), p1(DataIdMode::Both, Some(nib as u16))),
+        "data_id_nibble belongs to data-ID mode nibble only"
+    );
+    let p2 = Algorithm::Profile2 { data_ids: [7; 16] };
+    for counter in [None, Some(on(&[data], 17))] {
+        assert_eq!(
+            err(counter, p2),
+            "Profile 2 needs a counter of at most 16 values"
+        );
+    }
+    // At the limits: 16 counter values for Profile 2, a 4-bit nibble signal in nibble mode.
+    assert!(Scheme::new(m, Some(on(&[data], 16)), Some((&[crc], p2, false))).is_ok());
+    let nibble = p1(DataIdMode::Nibble, Some(nib as u16));
+    assert!(Scheme::new(m, Some(on(&[cnt], 15)), Some((&[crc], nibble, false))).is_ok());
+}
+
+#[test]
+fn a_counter_alone_or_a_checksum_alone_protects_what_it_covers() {
+    let net = odd_fields();
+    let m = &net.messages[0];
+    let (cnt, data) = (idx(m, "CNT"), idx(m, "DATA"));
+    let frame = [0x00u8, 0x50, 0x34, 0x12, 0x00, 0xA5, 0x00, 0x00];
+
+    // A counter only (modulo 15): the counter is written and its range checked, the rest of
+    // the frame is not covered.
+    let counter = Scheme::new(m, Some(counter(m, &["CNT"], 15)), None).unwrap();
+    assert!(!counter.is_complete());
+    let mut d = frame;
+    counter.protect(m, 17, &mut d).unwrap();
+    let mut expect = frame;
+    expect[1] = 0x52;
+    assert_eq!(d, expect);
+    assert_eq!(counter.verify(m, &d), Ok(Some(2)));
+    d[5] ^= 0xFF;
+    assert_eq!(counter.verify(m, &d), Ok(Some(2)));
+    m.write_raw(&mut d, cnt, 15);
+    assert_eq!(
+        counter.verify(m, &d),
+        Err(E2eError::CounterRange {
+            id: 100,
+            value: 15,
+            modulus: 15
+        })
+    );
+
+    // A checksum only (XOR into DATA): the counter argument is ignored, any change is caught.
+    let xor = Scheme::new(m, None, Some((&[data], Algorithm::Xor, false))).unwrap();
+    assert!(!xor.is_complete());
+    let mut d = frame;
+    xor.protect(m, 9, &mut d).unwrap();
+    assert_eq!(m.raw(&d, cnt), m.raw(&frame, cnt));
+    assert_eq!(d[5], 0x50 ^ 0x34 ^ 0x12);
+    assert_eq!(xor.verify(m, &d), Ok(None));
+    d[2] ^= 0x01;
+    assert!(matches!(
+        xor.verify(m, &d),
+        Err(E2eError::Checksum {
+            id: 100,
+            received: 0x76,
+            computed: 0x77
+        })
+    ));
+}
+
+#[test]
+fn a_frame_shorter_than_its_message_is_refused_and_left_alone() {
+    let net = Network::embedded();
+    let m = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
+    let scheme = Scheme::tvgw(m).unwrap();
+    let short = E2eError::TooShort {
+        id: m.id,
+        need: 8,
+        got: 7,
+    };
+    let mut d = [0x5Au8; 7];
+    assert_eq!(scheme.verify(m, &d), Err(short));
+    assert_eq!(scheme.protect(m, 3, &mut d), Err(short));
+    assert_eq!(protect(m, 3, &mut d), Err(short));
+    assert_eq!(d, [0x5A; 7]);
+}

@@ -212,6 +212,18 @@ const BAD: &[(&str, &str, &str, &str)] = &[
         "YAW_RATE_STAT = 2: a raw value of its 1 bits is 0 to 1",
     ),
     (
+        "valid_if = { YAW_RATE_STAT = 0, YAW_RATE_DIAG = 0 }",
+        "valid_if = {}",
+        "yaw_rate.valid_if",
+        "names 1 to 4 qualifier signals",
+    ),
+    (
+        "valid_if = { YAW_RATE_STAT = 0, YAW_RATE_DIAG = 0 }",
+        "valid_if = { YAW_RATE_STAT = [], YAW_RATE_DIAG = 0 }",
+        "yaw_rate.valid_if",
+        "YAW_RATE_STAT: an empty list",
+    ),
+    (
         "valid_if = { SAS_Stat = 7 } }\n# No unit",
         "valid_if = { SAS_Angle = 7 } }\n# No unit",
         "steer_wheel_angle.valid_if",
