@@ -250,3 +250,46 @@ fn subscriptions_cover_inputs_and_own_ids() {
     );
     assert_eq!(gw.tx_whitelist().entries().len(), 5);
 }
+
+#[test]
+fn a_map_without_the_friction_inputs_runs_on_the_configured_friction() {
+    // The friction estimate is optional: a map may leave both of its inputs out. The gateway
+    // then goes ACTIVE as usual, gives the controller no estimate (it uses the configured
+    // default), and counts the road-friction frames still on the bus as read by no input.
+    let net = Network::embedded();
+    let text: String = tvgw::can::map::EMBEDDED_MAP
+        .lines()
+        .filter(|l| !l.starts_with("friction_"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(
+        text.lines().count() + 2,
+        tvgw::can::map::EMBEDDED_MAP.lines().count()
+    );
+    let map = SignalMap::parse(&text, "no-friction.map.toml", &net).unwrap();
+    let mut rig = Rig::with_network(Config::embedded(), net, map, &[]);
+    rig.truth.mu = Some(0.4);
+    rig.run_until(1.0);
+    assert_eq!(rig.last().report.state, State::Active);
+    assert_eq!(rig.last().faults, 0);
+    assert!(rig.cycles.iter().all(|c| c.report.inputs.mu.is_none()));
+    // A road-friction frame on the bus is read by no input: counted, and nothing changes.
+    let m = &rig.net.messages[rig.net.message_by_name("ROAD_FRICTION").unwrap()];
+    let frame = CanFrame::new(m.id, m.extended, &[40, 1, 0, 0, 0, 0, 0, 0]).unwrap();
+    assert_eq!(rig.gw.counters().unsubscribed, 0);
+    for k in 1..=3 {
+        rig.gw.on_frame(rig.t_us + k, Bus(0), &frame);
+    }
+    assert_eq!(rig.gw.counters().unsubscribed, 3);
+    rig.run_until(1.1);
+    assert_eq!(rig.last().report.state, State::Active);
+    assert!(rig.cycles.iter().all(|c| c.report.inputs.mu.is_none()));
+
+    // The same run with the full map reads the estimate.
+    let mut full = Rig::new(&[]);
+    full.truth.mu = Some(0.4);
+    full.run_until(1.0);
+    let mu = full.last().report.inputs.mu.expect("an estimate");
+    assert!((mu - 0.4).abs() < 1e-9, "{mu}");
+    assert_eq!(full.gw.counters().unsubscribed, 0);
+}

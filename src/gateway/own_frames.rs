@@ -184,5 +184,15 @@ mod tests {
             None,
             "our identifier on another bus"
         );
+        // A remote or error frame on our identifier carries no values.
+        let remote = CanFrame::new_remote(msg.id, msg.extended, msg.len).unwrap();
+        assert_eq!(own.decode(Bus::MAIN, &remote), None);
+        let error = CanFrame::new_error(msg.id, &[0; 8]).unwrap();
+        assert_eq!(own.decode(Bus::MAIN, &error), None);
+        // Per bus: all five on the main bus, none on another.
+        let main: Vec<(u32, bool)> = own.ids_on(Bus::MAIN).collect();
+        let all: Vec<(u32, bool)> = own.ids().map(|(_, id, e)| (id, e)).collect();
+        assert_eq!((main.len(), &main), (5, &all));
+        assert_eq!(own.ids_on(Bus(1)).count(), 0);
     }
 }

@@ -215,3 +215,29 @@ pub(crate) fn data_frame(msg: &Message, data: &[u8]) -> Option<CanFrame> {
         CanFrame::new(msg.id, msg.extended, payload)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_output_frame_is_can_fd_exactly_where_its_message_is() {
+        let text = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: TVGW\n\n\
+                    BO_ 256 WIDE: 16 TVGW\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" TVGW\n\n\
+                    BO_ 257 NARROW: 8 TVGW\n SG_ B : 0|8@1+ (1,0) [0|255] \"\" TVGW\n\n\
+                    BA_DEF_ BO_ \"VFrameFormat\" ENUM \"StandardCAN\",\"ExtendedCAN\",\"StandardCAN_FD\";\n\
+                    BA_DEF_DEF_ \"VFrameFormat\" \"StandardCAN\";\nBA_ \"VFrameFormat\" BO_ 256 2;\n";
+        let net = Network::parse(text, "tx-test.dbc").unwrap();
+        let data: Vec<u8> = (1..=CANFD_MAX_LEN as u8).collect();
+        let (wide, narrow) = (&net.messages[0], &net.messages[1]);
+        assert!(wide.fd && !narrow.fd);
+        let f = data_frame(wide, &data).unwrap();
+        assert!(f.is_fd() && f.fd_flags() == CANFD_BRS);
+        assert_eq!((f.raw_id(), f.data()), (256, &data[..16]));
+        let f = data_frame(narrow, &data).unwrap();
+        assert!(!f.is_fd());
+        assert_eq!((f.raw_id(), f.data()), (257, &data[..8]));
+        // Fewer bytes than the message: no frame.
+        assert_eq!(data_frame(wide, &data[..15]), None);
+    }
+}

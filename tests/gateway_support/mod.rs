@@ -234,10 +234,10 @@ impl Rig {
         self.t_us as f64 * 1e-6
     }
 
-    /// Input messages: those not sent by tvgw.
+    /// Input messages: those not sent by tvgw that the map reads (it gives their scheme).
     fn inputs(&self) -> Vec<usize> {
         (0..self.net.messages.len())
-            .filter(|&m| self.net.messages[m].sender != "TVGW")
+            .filter(|&m| self.net.messages[m].sender != "TVGW" && self.map.e2e(m).is_some())
             .collect()
     }
 
