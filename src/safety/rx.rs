@@ -340,7 +340,7 @@ mod tests {
         let mut before = rx;
         assert!(!before.tick(last + limit - 1, &p));
         assert!(
-            before.is_valid(&p),
+            before.is_valid(&p) && !before.is_stale(),
             "fresh one microsecond before its limit"
         );
         let mut outside = rx;
