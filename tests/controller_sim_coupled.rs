@@ -63,14 +63,17 @@ fn step_steer_coupled_tracks_better_than_passive_and_the_paper_and_rises_as_fast
         e(&mpc).to_degrees(),
         e(&cpl).to_degrees()
     );
-    assert!(e(&cpl) < 0.8 * e(&off));
-    assert!(e(&cpl) < 0.7 * e(&np).min(e(&mpc)));
+    // Measured 1.07 deg/s against the passive car's 2.43 and the paper's 2.48 (0.44x and
+    // 0.43x); bounds 0.5x.
+    assert!(e(&cpl) < 0.5 * e(&off));
+    assert!(e(&cpl) < 0.5 * e(&np).min(e(&mpc)));
     let (t_off, t_cpl) = (rise_time_90(&off, 1.0), rise_time_90(&cpl, 1.0));
     eprintln!("t90: off {t_off:.3} s, coupled {t_cpl:.3} s");
-    // The stability envelope's cost (docs/stability.md): with it the default rises to 90 %
-    // of its final yaw rate in 0.53 s against the passive car's 0.275 s (0.17 s without the
-    // envelope). A bound on that weakness, not a target met.
-    assert!(t_cpl <= 2.0 * t_off, "t90 {t_cpl} vs passive {t_off}");
+    // The bound is "no slower than the passive car". Not quite met on this coasting
+    // step read against the final yaw rate: 0.285 s against the passive car's 0.275 s (the
+    // ISO 7401 step of tests/standard_catalogue.rs meets it: 0.21 against 0.235 s). Bound:
+    // the measured 10 ms plus one 5 ms sample.
+    assert!(t_cpl <= t_off + 0.015, "t90 {t_cpl} vs passive {t_off}");
     assert!(cpl.summary.peak_abs_beta_rad < 3f64.to_radians());
 }
 
@@ -95,8 +98,9 @@ fn limit_lane_changes_coupled_stays_stable_and_tracks_better_than_the_paper() {
             e(&cpl).to_degrees(),
             cpl.summary.peak_abs_beta_rad.to_degrees()
         );
-        // 110 km/h, mu 0.75: 1.49 against 1.72 deg/s (0.87x) with the envelope.
-        assert!(e(&cpl) < 0.9 * e(&np).min(e(&mpc)), "{speed} km/h mu {mu}");
+        // Measured 2.11 against 3.38 deg/s (0.62x) at 110 km/h on mu 0.75, 1.68 against
+        // 2.92 (0.58x) at 80 km/h on mu 0.5; bound 0.7x.
+        assert!(e(&cpl) < 0.7 * e(&np).min(e(&mpc)), "{speed} km/h mu {mu}");
         assert!(cpl.summary.peak_abs_beta_rad < 4f64.to_radians());
     }
 }

@@ -169,19 +169,13 @@ fn assert_passes(runs: &Runs, test: Test) {
     assert!(failed.is_empty(), "{}: {failed:#?}", test.name());
 }
 
-/// The default's peak |beta| is never more than 0.5 deg above the passive car's, except in
-/// the friction drop, where it is up to `drop_excess_deg` above (a known weakness, see
-/// docs/standard-tests.md: the passive car's 2.3 deg against the default's 3.1-3.5 deg).
-fn assert_no_sideslip_regression(v: &Vehicle, drop_excess_deg: f64) {
+/// The default's peak |beta| is never more than 0.5 deg above the passive car's (the issue's
+/// bound, `BETA_EXCESS_RAD`), in every run of the subset.
+fn assert_no_sideslip_regression(v: &Vehicle) {
     for r in &v.default.runs {
         let p = find(&v.passive, &r.key);
-        let allowed = if r.test == Test::FrictionDrop {
-            drop_excess_deg.to_radians()
-        } else {
-            BETA_EXCESS_RAD
-        };
         assert!(
-            r.peak_beta_rad <= p.peak_beta_rad + allowed,
+            r.peak_beta_rad <= p.peak_beta_rad + BETA_EXCESS_RAD,
             "{}: peak |beta| {:.2} deg against the passive car's {:.2}",
             r.key,
             r.peak_beta_rad.to_degrees(),
@@ -262,28 +256,16 @@ fn fishhook_and_j_turn_keep_the_sideslip_of_a_car_at_its_limit() {
 #[test]
 fn step_steer_and_frequency_response() {
     let v = nominal();
-    for r in of(&v.default, Test::StepSteer) {
-        let overshoot = r
-            .criteria
-            .iter()
-            .find(|c| c.name == "yaw-rate overshoot")
-            .unwrap();
-        assert!(
-            overshoot.passed(),
-            "{}: overshoot {:.2} %",
-            r.key,
-            overshoot.value
-        );
-    }
-    // The paper's Table 3 step: t90 no slower than the passive car's.
-    let t3: Vec<&Run> = of(&v.default, Test::StepSteer)
+    // Every step's criteria, as the issue gives them: the yaw-rate response time (90 %) no
+    // slower than the passive car's (to one 5 ms sample), overshoot at most 5 %. Measured:
+    // ISO 7401 at 4 m/s2 0.210 / 0.205 s against the passive car's 0.235 s, overshoot
+    // 1.7-2.3 %; the paper's Table 3 step 0.28 s against 0.32 s.
+    assert_passes(&v.default, Test::StepSteer);
+    let iso = of(&v.default, Test::StepSteer)
         .into_iter()
-        .filter(|r| r.group.contains("Table 3"))
-        .collect();
-    assert!(!t3.is_empty());
-    for r in t3 {
-        assert!(r.passed(), "{r:?}");
-    }
+        .filter(|r| r.group.starts_with("ISO"))
+        .count();
+    assert_eq!(iso, 2);
     assert_passes(&v.default, Test::FrequencyResponse);
 }
 
@@ -302,6 +284,16 @@ fn steady_state_circle_understeers() {
         for c in r.criteria.iter().filter(|c| !c.name.contains("passive")) {
             assert!(c.passed(), "{}: {} = {:.3}", r.key, c.name, c.value);
         }
+        // Not met: the largest steady lateral acceleration is 93.5 % of the passive car's
+        // (the criterion asks 98 %; the envelope's margin of 1 deg past the linear car's
+        // sideslip holds the car below its limit, docs/standard-tests.md). A bound on that
+        // weakness with half a point of margin, not the target.
+        let ay = r
+            .criteria
+            .iter()
+            .find(|c| c.name.contains("passive"))
+            .unwrap();
+        assert!(ay.value >= 93.0, "{}: {:.1} %", r.key, ay.value);
     }
 }
 
@@ -309,7 +301,7 @@ fn steady_state_circle_understeers() {
 fn never_less_stable_than_the_passive_car_or_the_paper() {
     let v = nominal();
     assert_never_less_stable(v);
-    assert_no_sideslip_regression(v, 1.5);
+    assert_no_sideslip_regression(v);
 }
 
 #[test]

@@ -142,6 +142,10 @@ fn coupled_step_steer_rises_no_slower_than_the_passive_car() {
     let off = run(tuned(Mode::Off));
     let coupled = run(tuned(Mode::MpcCoupled));
     assert!(off.rise_time_s.is_finite() && coupled.rise_time_s.is_finite());
+    eprintln!(
+        "t90: mpc-coupled {:.3} s, off {:.3} s, overshoot {:.2} %",
+        coupled.rise_time_s, off.rise_time_s, coupled.overshoot_pct
+    );
     assert!(
         coupled.rise_time_s <= 1.2 * off.rise_time_s,
         "t90: mpc-coupled {:.3} s, off {:.3} s",

@@ -210,9 +210,20 @@ impl Envelope {
                 lower = upper;
             }
         }
+        // In a turn, only the edge on the slide's side is kept: it holds off and takes back
+        // an outward slide. The other edge would hold the yaw rate up at a_y / u - c2 while a
+        // slide comes back, or ask for more yaw into the turn than the car has: the envelope
+        // never adds yaw the reference did not ask for (docs/stability.md, "One-sided").
+        let turn = m.ay_mps2.signum();
+        if m.ay_mps2.abs() >= STRAIGHT_AY_MPS2 {
+            if turn > 0.0 {
+                lower = f64::NEG_INFINITY;
+            } else {
+                upper = f64::INFINITY;
+            }
+        }
         // While the car slides outward past the linear car's sideslip (beta' beyond what a
         // bias shows, in the turn's sense), no reference asks for more yaw than it has.
-        let turn = m.ay_mps2.signum();
         let sliding = self.rate_lp_radps * turn < -p.envelope_bias_rate_radps
             && (beta - m.beta_lin_rad) * turn < 0.0;
         if sliding && p.envelope_no_push_while_sliding {
@@ -314,8 +325,17 @@ mod tests {
             (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
             "{rep:?}"
         );
+        // In a left turn the lower edge is dropped (one-sided: it could only hold the yaw
+        // rate up); the mirror image keeps the lower edge and drops the upper one.
+        assert_eq!(rep.lower_radps, f64::NEG_INFINITY, "{rep:?}");
+        let mut e = Envelope::default();
+        let m = motion(-0.2, -4.0, 2.0 * DEG, 2.0 * DEG);
+        settle(&mut e, &p, &m, 2000);
+        assert_eq!(e.limit(&p, -0.21, &m, 0.005), -0.21);
+        let rep = *e.report();
+        assert_eq!(rep.upper_radps, f64::INFINITY, "{rep:?}");
         assert!(
-            (rep.lower_radps - (0.2 - 2.0 * DEG)).abs() < 1e-5,
+            (rep.lower_radps - (-0.2 - 2.0 * DEG)).abs() < 1e-5,
             "{rep:?}"
         );
     }
@@ -338,15 +358,28 @@ mod tests {
         settle(&mut e, &p, &m, 2000);
         let r = e.limit(&p, -0.3, &m, 0.005);
         assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
-        // Less sideslip than the linear car, 1 deg past the margin: the band is symmetric and
-        // asks the car to rotate towards it, r_d = a_y / u + c1 (1 deg) = a_y / u + c2 here,
-        // whatever the reference asked.
+        // Less sideslip than the linear car, 1 deg past the margin: in a turn only the slide
+        // side's edge is kept, so nothing asks the car to rotate into the turn beyond the
+        // reference (r_d 0.15 passes), and the upper edge is a_y / u + c2.
         let mut u = Envelope::default();
         let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
         settle(&mut u, &p, &m, 2000);
-        for r_d in [0.15, 0.23, 0.3] {
+        assert_eq!(u.limit(&p, 0.15, &m, 0.005), 0.15);
+        assert!(u.report().lower_radps == f64::NEG_INFINITY);
+        for r_d in [0.3, 0.4] {
             assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
         }
+        // A slide coming back (beta' > 0 in a left turn, the yaw rate well below a_y / u) is
+        // not held up: the reference 0 passes.
+        let mut back = Envelope::default();
+        let m = motion(0.05, 4.0, -6.0 * DEG, -2.0 * DEG);
+        settle(&mut back, &p, &Motion { r_radps: 0.2, ..m }, 2000);
+        assert_eq!(back.limit(&p, 0.0, &m, 0.005), 0.0);
+        // Straight ahead (|a_y| under 0.5 m/s2) both edges stay.
+        let mut s = Envelope::default();
+        let m = motion(0.1, 0.2, 0.0, 0.0);
+        settle(&mut s, &p, &m, 2000);
+        assert!(s.report().lower_radps.is_finite() && s.report().upper_radps.is_finite());
     }
 
     #[test]

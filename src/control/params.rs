@@ -124,7 +124,10 @@ pub struct ControllerParams {
     /// `--preset paper`.
     pub envelope: bool,
     /// [rad/s] c2 of the envelope: the sideslip rate it allows at the linear car's steady
-    /// sideslip (a turn-in, a lane change; the passive car's step steer reaches 4 deg/s).
+    /// sideslip (a turn-in, a lane change; the passive car's step steer reaches 3-4 deg/s).
+    /// Scaled by the friction the car has shown plus `envelope_mu_margin` (0.3..1.0), which
+    /// at a turn-in from straight ahead is its floor: 12 deg/s gives 3.6 deg/s there, the
+    /// passive car's rate (6 deg/s held the ISO 7401 step to 0.40 s against its 0.23 s).
     pub envelope_beta_rate_radps: f64,
     /// [rad] how much more sideslip than the linear car's steady sideslip at the same
     /// lateral acceleration the envelope lets the car build (dbeta): at the margin the
@@ -137,8 +140,10 @@ pub struct ControllerParams {
     /// long a slide the sensors show is remembered, and what bounds the drift of their
     /// biases (1 deg/s of yaw-rate bias: 1 deg of sideslip per second of washout).
     pub envelope_washout_s: f64,
-    /// [rad/s] the sideslip rate sensor biases could show (a 1 deg/s yaw-rate bias, a
-    /// 0.3 m/s2 lateral one at 20 m/s): the kinematic sideslip washes out only inside it.
+    /// [rad/s] the sideslip rate what is left of sensor biases could show once the
+    /// straight-ahead offset is learnt: the kinematic sideslip washes out only inside it.
+    /// Slides slower than this are washed out as biases (0.5 deg/s let the friction drop's
+    /// slow outward slide be pulled onto the estimator's sideslip, 1 deg short of the truth).
     pub envelope_bias_rate_radps: f64,
     /// [-] the envelope keeps r_d within reach of r: |P (r_d - r)| at most this share of the
     /// yaw moment the four tires give by their longitudinal forces alone, mu m g w / 2 (with
@@ -180,11 +185,11 @@ impl Default for ControllerParams {
             slip_limit: 0.08,
             slip_torque_gain_nm: 10_000.0,
             envelope: true,
-            envelope_beta_rate_radps: 6f64.to_radians(),
+            envelope_beta_rate_radps: 12f64.to_radians(),
             envelope_beta_margin_rad: 1f64.to_radians(),
             envelope_beta_gain_per_s: 2.0,
-            envelope_washout_s: 3.0,
-            envelope_bias_rate_radps: 0.5f64.to_radians(),
+            envelope_washout_s: 6.0,
+            envelope_bias_rate_radps: 0.25f64.to_radians(),
             envelope_moment_share: 1.0,
             envelope_mu_margin: 0.2,
             envelope_no_push_while_sliding: true,
