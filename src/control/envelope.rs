@@ -25,7 +25,9 @@
 //!   With the yaw loop tracking r_d (r = r_d) the band is a bound on the reference,
 //!   a_y / u + c1 (beta - beta_lin) - c2 <= r_d <= a_y / u + c1 (beta - beta_lin) + c2;
 //!   past it, the clamped reference is below (above) the yaw rate and Eq 17 turns the error
-//!   into a moment that takes yaw out of the slide.
+//!   into a moment that takes yaw out of the slide. In a turn only the edge on the slide's
+//!   side is kept (the other could only hold the yaw rate up while a slide comes back, or
+//!   ask for yaw into the turn): the envelope never adds yaw the reference did not ask for.
 //!
 //! beta is a complementary filter: the integral of the measured beta' (less the offset the
 //! sensors show while the car goes straight, where beta' is zero), pulled towards the
