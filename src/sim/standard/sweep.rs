@@ -131,7 +131,7 @@ pub fn scores(vehicles: &[VehicleRuns], entrants: &[Entrant]) -> Vec<Score> {
 /// without and with the default envelope (they are also the reference of the disqualifying
 /// key); `mpc-coupled` at P 80000 with the tire penalty inactive (gamma 0.006) and acting
 /// (gamma 1, n 12), each without the envelope (main's defaults before the envelope) and with
-/// three envelopes (dbeta 1 deg with c2 6 and 10 deg/s, dbeta 2 deg with c2 8 deg/s); and at
+/// three envelopes (dbeta 1 deg with c2 6 and 12 deg/s, dbeta 2 deg with c2 8 deg/s); and at
 /// P 150000, gamma 0.006, with the two dbeta 1 deg envelopes.
 pub fn documented_grid() -> Vec<Entrant> {
     let t4 = table4();
@@ -164,7 +164,7 @@ pub fn documented_grid() -> Vec<Entrant> {
         horizon: 10,
     };
     for gamma in [0.006, 1.0] {
-        for envelope in [None, env(1.0, 6.0), env(1.0, 10.0), env(2.0, 8.0)] {
+        for envelope in [None, env(1.0, 6.0), env(1.0, 12.0), env(2.0, 8.0)] {
             g.push(Entrant {
                 mode: Mode::MpcCoupled,
                 weights: coupled(80_000.0, gamma),
@@ -172,7 +172,7 @@ pub fn documented_grid() -> Vec<Entrant> {
             });
         }
     }
-    for envelope in [env(1.0, 6.0), env(1.0, 10.0)] {
+    for envelope in [env(1.0, 6.0), env(1.0, 12.0)] {
         g.push(Entrant {
             mode: Mode::MpcCoupled,
             weights: coupled(150_000.0, 0.006),
