@@ -147,6 +147,36 @@ fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
     }
 }
 
+/// The band [lower, upper] on r_d of the phase plane for the sideslip `beta` [rad] and the
+/// motion `m`, both edges (before the one-sided rule and the reach).
+fn phase_band(p: &ControllerParams, m: &Motion, beta: f64) -> (f64, f64) {
+    // The sideslip rate the tires can make, and take back, scales with the friction the
+    // car has shown (plus a margin, capped at the dry road's).
+    let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
+    let allow = |e: f64| {
+        allowance(
+            e,
+            c2,
+            p.envelope_beta_margin_rad,
+            p.envelope_beta_gain_per_s,
+        )
+    };
+    let e = beta - m.beta_lin_rad;
+    let kinematic = m.ay_mps2 / m.u_mps;
+    // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
+    let mut upper = kinematic + allow(e);
+    let mut lower = kinematic - allow(-e);
+    if lower > upper {
+        // Past the margin the recovery demand wins over the push allowance.
+        if e > 0.0 {
+            upper = lower;
+        } else {
+            lower = upper;
+        }
+    }
+    (lower, upper)
+}
+
 impl Envelope {
     /// Forget the kinematic sideslip.
     pub fn reset(&mut self) {
@@ -188,30 +218,7 @@ impl Envelope {
         // estimator's sideslip only while the car is in a steady state.
         self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
         let beta = self.beta_kin_rad;
-        // The sideslip rate the tires can make, and take back, scales with the friction the
-        // car has shown (plus a margin, capped at the dry road's).
-        let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
-        let allow = |e: f64| {
-            allowance(
-                e,
-                c2,
-                p.envelope_beta_margin_rad,
-                p.envelope_beta_gain_per_s,
-            )
-        };
-        let e = beta - m.beta_lin_rad;
-        let kinematic = m.ay_mps2 / m.u_mps;
-        // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
-        let mut upper = kinematic + allow(e);
-        let mut lower = kinematic - allow(-e);
-        if lower > upper {
-            // Past the margin the recovery demand wins over the push allowance.
-            if e > 0.0 {
-                upper = lower;
-            } else {
-                lower = upper;
-            }
-        }
+        let (mut lower, mut upper) = phase_band(p, m, beta);
         // In a turn, only the edge on the slide's side is kept: it holds off and takes back
         // an outward slide. The other edge would hold the yaw rate up at a_y / u - c2 while a
         // slide comes back, or ask for more yaw into the turn than the car has: the envelope
