@@ -38,7 +38,7 @@
 
 use std::sync::OnceLock;
 
-use tvgw::can::map::{Binding, Input, Output, SignalMap};
+use tvgw::can::map::{sensor_group, Binding, Input, Output, SignalMap};
 use tvgw::can::{e2e, status, CanFrame, Network};
 use tvgw::config::Config;
 use tvgw::control::Mode;
@@ -58,6 +58,11 @@ const MAX_MSGS: usize = 32;
 /// [us] control period, and the cycle's nominal phase after the period's last frame.
 const CYCLE_US: u64 = 5_000;
 const PHASE_US: u64 = 500;
+/// [cycles] how long a wheel speed stays in the band a motor speed is checked against: the
+/// motor status's 20 ms period over the 5 ms cycle, plus the current cycle, as
+/// `Gateway::new` sizes its `WheelHistory`. A wheel-speed value fault widens that band, so
+/// for that long a motor-speed offset may pass the cross-check (`safety::plausibility`).
+const WHEEL_BAND_CYCLES: u64 = 5;
 /// Largest number of cycles one input drives: an execution stays cheap, and still spans
 /// a fault, its detection and the recovery window after it.
 pub const MAX_CYCLES: u32 = 160;
@@ -403,6 +408,8 @@ struct Rig {
     quiet_from: u64,
     /// Consecutive cycles with a detectable cross-check failure stored.
     implausible_run: u32,
+    /// [cycle] until then a wheel-speed value fault is in the motor-speed check's band.
+    wheel_band_until: u64,
     frames: Vec<(Bus, CanFrame)>,
     lim: SafetyParams,
     /// [cycles] the longest recovery window of a needed message.
@@ -482,6 +489,7 @@ impl Rig {
             maybe_latched: false,
             quiet_from: 0,
             implausible_run: 0,
+            wheel_band_until: 0,
             frames: Vec::with_capacity(64),
             lim: p.clone(),
             window: 0,
@@ -609,6 +617,11 @@ impl Rig {
         tr.stale = false;
         tr.last_good_us = t;
         tr.stored = carried;
+        let wheel_fault = tr.group & sensor_group::WHEEL_SPEEDS != 0
+            && carried & (carried::IMPLAUSIBLE | carried::RANGE) != 0;
+        if wheel_fault {
+            self.wheel_band_until = self.cycle + WHEEL_BAND_CYCLES;
+        }
         self.gw.on_frame(t, bus, &f);
         if tamper == Tamper::Replay {
             let tr = self.track(m);
@@ -882,6 +895,7 @@ impl Rig {
         // not reported (`safety::supervisor`: a finding on a group whose messages are already
         // invalid is not reported again).
         let mut invalid_groups = 0;
+        let wheel_band_until = self.wheel_band_until;
         for k in 0..self.n_tracked {
             let m = self.tracked[k];
             let tr = self.track(m);
@@ -912,7 +926,11 @@ impl Rig {
                 bits |= status::FAULT_BRAKE;
             }
             let yaw = s & carried::IMPLAUSIBLE_YAW != 0;
-            implausible |= s & carried::IMPLAUSIBLE != 0 || (yaw && speed >= yaw_min + 0.3);
+            // A motor-speed offset is certain to be found only with no wheel-speed value
+            // fault in its band ([`WHEEL_BAND_CYCLES`]); it stays an event either way.
+            let masked = tr.group & sensor_group::MOTORS != 0 && cycle < wheel_band_until;
+            implausible |=
+                (s & carried::IMPLAUSIBLE != 0 && !masked) || (yaw && speed >= yaw_min + 0.3);
             motor |= s & carried::MOTOR_FAULT != 0;
             let lost = std::mem::take(&mut tr.lost_in_recovery);
             if bits != 0 || lost {
