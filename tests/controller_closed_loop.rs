@@ -138,7 +138,13 @@ struct Run {
     /// RMS yaw-rate error against the controller's r_d after the step [rad/s].
     rms_yaw_err: f64,
     peak_beta: f64,
+    /// [-] the plant's largest tire utilisation: at most 1 whatever the controller asks,
+    /// since this plant's tire saturates on its friction circle.
     peak_rho2: f64,
+    /// [-] the largest utilisation the controller asked of a tire: the longitudinal force
+    /// of its torque request (T / r_w) with the lateral force the tire carries, against
+    /// mu Fz. Unlike `peak_rho2` this exceeds 1 when the requests leave the friction circle.
+    peak_rho2_req: f64,
     max_u_err: f64,
     rms_v_err: f64,
     max_sum_err: f64,
@@ -152,6 +158,19 @@ struct Run {
 
 /// A step steer: `steer_deg` at the steering wheel from t = 0.5 s, `secs` long.
 fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) -> Run {
+    step_steer_with(mode, speed_kph, mu, steer_deg, secs, |t| t)
+}
+
+/// [`step_steer`] with `tamper` between the controller's torque requests and the motors
+/// (clamped to the motor limit): a deliberately wrong controller, to show a check fails.
+fn step_steer_with(
+    mode: Mode,
+    speed_kph: f64,
+    mu: f64,
+    steer_deg: f64,
+    secs: f64,
+    tamper: impl Fn([f64; 4]) -> [f64; 4],
+) -> Run {
     let vp = VehicleParams::default();
     let cp = ControllerParams::default();
     let mut c = Controller::new(&vp, &cp, mode);
@@ -164,6 +183,7 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
         rms_yaw_err: 0.0,
         peak_beta: 0.0,
         peak_rho2: 0.0,
+        peak_rho2_req: 0.0,
         max_u_err: 0.0,
         rms_v_err: 0.0,
         max_sum_err: 0.0,
@@ -230,7 +250,14 @@ fn step_steer(mode: Mode, speed_kph: f64, mu: f64, steer_deg: f64, secs: f64) ->
         for x in out.torque_nm {
             assert!(x.is_finite() && x.abs() <= vp.motor_max_torque_nm + 1e-9);
         }
-        req = out.torque_nm;
+        let max = vp.motor_max_torque_nm;
+        req = tamper(out.torque_nm).map(|t| t.clamp(-max, max));
+        for i in 0..4 {
+            let fx = req[i] / vp.wheel_radius_m;
+            let cap = mu * plant.fz[i].max(1.0);
+            let rho2 = (fx * fx + plant.fy[i] * plant.fy[i]) / (cap * cap);
+            run.peak_rho2_req = run.peak_rho2_req.max(rho2);
+        }
         let e = c.estimate();
         run.max_sum_err = run.max_sum_err.max(req.iter().sum::<f64>().abs());
         run.peak_beta = run.peak_beta.max((plant.v / plant.u).atan().abs());
@@ -342,6 +369,30 @@ fn estimator_forces_and_loads_match_the_plant_in_a_steady_turn() {
     assert!((e.mu - shown).abs() < 0.03, "mu {} vs shown {shown}", e.mu);
 }
 
+/// [-] the largest requested tire utilisation allowed in the paper's step steer: the
+/// friction circle itself.
+const UTILISATION_LIMIT: f64 = 1.0;
+
+#[test]
+fn the_utilisation_check_fails_on_a_controller_that_overdrives_the_tires() {
+    // A wrong controller: the default's corrections three times over (a gain or units error
+    // in the allocation), within the motor limit. The plant's own utilisation stays at or
+    // below 1 (its tire saturates), so a check on it passes; the requested one does not.
+    let broken = step_steer_with(Mode::MpcCoupled, 80.0, 0.9, 45.0, 4.0, |t| {
+        t.map(|x| 3.0 * x)
+    });
+    eprintln!(
+        "broken: plant rho2 {:.3}, requested {:.3}",
+        broken.peak_rho2, broken.peak_rho2_req
+    );
+    assert!(broken.peak_rho2 <= 1.0 + 1e-9);
+    assert!(
+        broken.peak_rho2_req > UTILISATION_LIMIT,
+        "{}",
+        broken.peak_rho2_req
+    );
+}
+
 #[test]
 fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
     // Paper Table 3: 80 km/h, mu 0.9, 45 deg at the steering wheel.
@@ -350,14 +401,16 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
     for mode in [Mode::Nonpredictive, Mode::Mpc, Mode::MpcCoupled] {
         let run = step_steer(mode, 80.0, 0.9, 45.0, 4.0);
         eprintln!(
-            "{mode:?}: r {:.4} r_d {:.4} rms {:.4} (off {:.4} r {:.4}) beta {:.2} deg rho2 {:.3}",
+            "{mode:?}: r {:.4} r_d {:.4} rms {:.4} (off {:.4} r {:.4}) beta {:.2} deg rho2 {:.3} \
+             requested {:.3}",
             run.final_r,
             run.final_rd,
             run.rms_yaw_err,
             off.rms_yaw_err,
             off.final_r,
             run.peak_beta.to_degrees(),
-            run.peak_rho2
+            run.peak_rho2,
+            run.peak_rho2_req
         );
         // Stable, and at the end closer to r_d than the passive car (Table 4's P = 15000 is
         // slow, so the transient is not faster than the passive car's). The coupled mode's
@@ -376,7 +429,14 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
         assert!(run.peak_beta < 3f64.to_radians(), "{mode:?}");
         // Torque vectoring redistributes: the sum stays at the driver's zero.
         assert!(run.max_sum_err < 1e-6, "{mode:?}: sum {}", run.max_sum_err);
-        assert!(run.peak_rho2 < 1.0, "{mode:?}");
+        // Every torque request fits the friction circle with the lateral force the tire
+        // carries (the low-level controller's purpose, Eq 20); the plant's own utilisation
+        // cannot show it, its tire saturates at 1 (see the broken controller below).
+        assert!(
+            run.peak_rho2_req < UTILISATION_LIMIT,
+            "{mode:?}: requested {}",
+            run.peak_rho2_req
+        );
         // Every 25th cycle of the MPC modes' solves against a dense one: 32 of the 800
         // cycles (the first one has no system yet).
         let checks = if mode == Mode::Nonpredictive { 0 } else { 31 };

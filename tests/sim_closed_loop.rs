@@ -29,6 +29,23 @@ fn run(name: ScenarioName, mode: Mode, opts: ScenarioOptions) -> RunResult {
 
 const MODES: [Mode; 3] = [Mode::Off, Mode::Nonpredictive, Mode::Mpc];
 
+/// [-] the largest utilisation the torque requests ask of a tire (Eq 6 with the requested
+/// longitudinal force T / r_w and the lateral force the tire carries, against its true
+/// capacities): above 1 when a request leaves the friction ellipse, which the plant's
+/// saturating tire never shows in its own rho2.
+fn peak_requested_rho2(rows: &[tvgw::sim::trace::TraceRow], wheel_radius_m: f64) -> f64 {
+    let mut peak = 0.0f64;
+    for r in rows {
+        let t = &r.truth;
+        for i in 0..4 {
+            let fx = r.torque_request_nm[i] / wheel_radius_m / t.fx_max_n[i].max(1.0);
+            let fy = t.fy_n[i] / t.fy_max_n[i].max(1.0);
+            peak = peak.max(fx * fx + fy * fy);
+        }
+    }
+    peak
+}
+
 #[test]
 fn same_seed_same_trace_other_seed_other_trace() {
     let opts = || ScenarioOptions {
@@ -128,23 +145,29 @@ fn step_steer_both_controllers_track_after_the_transient() {
 fn dlc_paper_settings_report() {
     // Table 5 as given: 95 km/h, mu 0.75, ISO 3888-2, 1.5 s preview driver (the dlc default
     // preview is 0.7 s; the paper's 1.5 s is asked for here).
-    let s: Vec<_> = MODES
+    let runs: Vec<_> = MODES
         .iter()
         .map(|&m| {
             let opts = ScenarioOptions {
                 preview_s: Some(1.5),
                 ..Default::default()
             };
-            run(ScenarioName::Dlc, m, opts).summary
+            run(ScenarioName::Dlc, m, opts)
         })
         .collect();
+    let s: Vec<_> = runs.iter().map(|r| r.summary).collect();
     for (m, x) in MODES.iter().zip(&s) {
         eprintln!("dlc {m:?}: {}", x.line());
     }
     let (off, np, mpc) = (&s[0], &s[1], &s[2]);
-    // What the paper claims for MPC and what holds here: |beta| under 4 deg, rho2_max <= 1.
+    // What the paper claims for MPC and what holds here: |beta| under 4 deg, and every
+    // torque request inside the friction ellipse (the plant's own rho2_max cannot exceed 1,
+    // its tires saturate; what the controller asks of them can).
     assert!(mpc.peak_abs_beta_rad.to_degrees() < 4.0);
-    assert!(mpc.peak_rho2_max <= 1.0 + 1e-9);
+    let wheel_radius = Config::embedded().vehicle.wheel_radius_m;
+    let requested = peak_requested_rho2(&runs[2].rows, wheel_radius);
+    eprintln!("dlc Mpc: peak requested rho2 {requested:.3}");
+    assert!(requested < 1.0, "requested rho2 {requested}");
     // Both controllers reduce the sideslip of the passive car.
     assert!(mpc.peak_abs_beta_rad < off.peak_abs_beta_rad);
     assert!(np.peak_abs_beta_rad < off.peak_abs_beta_rad);
