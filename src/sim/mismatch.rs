@@ -27,6 +27,11 @@ pub struct Mismatch {
 }
 
 impl Mismatch {
+    /// The name as one command-line word (`seed-2`, `other-tire`, `mu-reads-0-9`).
+    pub fn slug(&self) -> String {
+        super::standard::slug(self.name)
+    }
+
     /// The plant's parameters for a controller configured with `config`.
     pub fn plant_of(&self, config: &Config) -> (VehicleParams, PlantParams) {
         let (mut v, mut p) = (config.vehicle.clone(), config.plant.clone());

@@ -130,6 +130,18 @@ impl Test {
         }
     }
 
+    /// The name as one command-line word: lower case, words joined by `-`
+    /// (`sine-with-dwell`, `iso-3888-2-limit`).
+    pub fn slug(self) -> String {
+        slug(self.name())
+    }
+
+    /// The test whose name or slug is `name` (any case, spaces or `-` between words).
+    pub fn from_slug(name: &str) -> Option<Test> {
+        let want = slug(name);
+        Test::ALL.into_iter().find(|t| t.slug() == want)
+    }
+
     /// The standard the procedure comes from.
     pub fn standard(self) -> &'static str {
         match self {
@@ -335,9 +347,34 @@ impl Context<'_> {
     }
 }
 
+/// `text` as one command-line word: lower case, every run of other characters than letters
+/// and digits one `-`, none at the ends.
+pub fn slug(text: &str) -> String {
+    let mut s = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_alphanumeric() {
+            s.extend(c.to_lowercase());
+        } else if !s.is_empty() && !s.ends_with('-') {
+            s.push('-');
+        }
+    }
+    s.trim_end_matches('-').to_string()
+}
+
 /// Every test of the catalogue on `bench` (lane-change bisection included), runs in a fixed
 /// order. The slowly increasing steer runs first, with the passive car, to find A.
 pub fn run_catalogue(bench: &Bench, baseline: Option<&[Run]>) -> Result<Vec<Run>, StandardError> {
+    run_tests(bench, baseline, &Test::ALL)
+}
+
+/// The tests of `tests` on `bench`, in catalogue order (each once): [`run_catalogue`] for a
+/// subset. The slowly increasing steer runs whatever `tests` says: it finds the A that the
+/// other procedures scale their steering by.
+pub fn run_tests(
+    bench: &Bench,
+    baseline: Option<&[Run]>,
+    tests: &[Test],
+) -> Result<Vec<Run>, StandardError> {
     let sis = match baseline {
         Some(b) => b
             .iter()
@@ -348,7 +385,11 @@ pub fn run_catalogue(bench: &Bench, baseline: Option<&[Run]>) -> Result<Vec<Run>
     };
     let a_deg = sine_dwell::a_of(&sis);
     let ctx = Context { a_deg, baseline };
-    let tests = &Test::ALL[1..];
+    let tests: Vec<Test> = Test::ALL[1..]
+        .iter()
+        .copied()
+        .filter(|t| tests.contains(t))
+        .collect();
     let per_test: Vec<Vec<Run>> = tests
         .par_iter()
         .map(|&t| run_test(bench, &ctx, t))

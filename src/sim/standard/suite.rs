@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::{run_catalogue, Run, StandardError, Test};
+use super::{run_tests, Run, StandardError, Test};
 use crate::can::map::SignalMap;
 use crate::can::Network;
 use crate::config::Config;
@@ -114,9 +114,21 @@ pub fn run_suite(
     entrants: &[Entrant],
     mismatches: &[Mismatch],
 ) -> Result<Vec<VehicleRuns>, StandardError> {
+    run_suite_of(config, net, map, entrants, mismatches, &Test::ALL)
+}
+
+/// [`run_suite`] with only the tests of `tests` (see [`run_tests`]).
+pub fn run_suite_of(
+    config: &Config,
+    net: &Network,
+    map: &SignalMap,
+    entrants: &[Entrant],
+    mismatches: &[Mismatch],
+    tests: &[Test],
+) -> Result<Vec<VehicleRuns>, StandardError> {
     let passive: Vec<Vec<Run>> = mismatches
         .par_iter()
-        .map(|m| run_catalogue(&m.bench(config, net, map, Mode::Off), None))
+        .map(|m| run_tests(&m.bench(config, net, map, Mode::Off), None, tests))
         .collect::<Result<_, _>>()?;
     let configs: Vec<Config> = entrants.iter().map(|e| e.config(config)).collect();
     let jobs: Vec<(usize, usize)> = (0..mismatches.len())
@@ -129,7 +141,7 @@ pub fn run_suite(
                 return Ok(passive[v].clone());
             }
             let bench = mismatches[v].bench(&configs[e], net, map, entrants[e].mode);
-            run_catalogue(&bench, Some(&passive[v]))
+            run_tests(&bench, Some(&passive[v]), tests)
         })
         .collect::<Result<_, _>>()?;
     let mut out: Vec<VehicleRuns> = mismatches
