@@ -184,7 +184,14 @@ fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
             })
             .collect(),
     );
-    for mu in lane_change::MUS {
+    // A subset of the catalogue without the ISO 3888-2 limit (`tvgw suite --test`) has no
+    // limit to compare: no row rather than a failed one.
+    let ran_limits = v
+        .entrants
+        .iter()
+        .flatten()
+        .any(|r| r.test == Test::LaneChange);
+    for mu in lane_change::MUS.into_iter().filter(|_| ran_limits) {
         let limits: Vec<f64> = v.entrants.iter().map(|r| lane_limit_kph(r, mu)).collect();
         let best_ref = entrants
             .iter()
@@ -346,6 +353,8 @@ mod tests {
         ];
         let t = criteria_table(&v, &entrants);
         assert!(t.contains("| sine with dwell | mu 1.00 | ratio | <= 35.0 % | **FAIL** 1/2 (80.0) | pass 2/2 (20.0) |"), "{t}");
+        // No ISO 3888-2 limit among the runs (a `--test` subset): no limit row to fail.
+        assert!(!t.contains("ISO 3888-2 limit"), "{t}");
         assert!(mismatch_table(&[v], &entrants).contains("| nominal |"));
     }
 }
