@@ -45,8 +45,9 @@ enum Command {
     /// Prints a Markdown table per vehicle set: one row per criterion, each cell `pass n/N
     /// (worst value)`, then the targets across the catalogue and one row per mismatched
     /// vehicle. About 4 s of CPU per controller and vehicle in a release build: the default
-    /// (4 controllers, 9 vehicles) takes 2-3 minutes on two cores. The procedures, criteria
-    /// and results: docs/standard-tests.md.
+    /// (4 controllers, 9 vehicles) takes 2-3 minutes on two cores; `--test`, `--mismatch` and
+    /// `--controller` run a subset. The procedures, criteria and results:
+    /// docs/standard-tests.md.
     Suite(cli::suite::Args),
 }
 
