@@ -855,7 +855,15 @@ impl Rig {
                     "FAULTS names the fault"
                 );
             } else {
-                assert_ne!(r.faults & RX_BITS, 0, "a reason in FAULTS");
+                assert_ne!(
+                    r.faults & RX_BITS,
+                    0,
+                    "a reason in FAULTS: {:?} in cycle {}, FAULTS {:#x}, expected {:#x}",
+                    r.state,
+                    self.cycle,
+                    r.faults,
+                    detect
+                );
             }
         } else if quiet && !event && !self.maybe_latched {
             self.stats.must_be_active += 1;
