@@ -121,8 +121,8 @@ fn bad_dbc() {
     assert_ne!(unprotected, good);
     let p = write(d.path(), "unprotected.dbc", &unprotected);
     assert_refused(&["--dbc", p.to_str().unwrap()], &p, &["IMU", "CHECKSUM"]);
-    // The IMU as a CAN FD frame: `run` opens classic sockets, so it refuses at start and
-    // names the message, instead of a stale IMU from the first cycle.
+    // The IMU as a CAN FD frame: `run` opens a CAN FD socket on that bus and gets as far as
+    // the interface (it once refused such a network at start).
     let fd = good
         .replacen(
             "BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;",
@@ -131,7 +131,13 @@ fn bad_dbc() {
         )
         + "\nBA_ \"VFrameFormat\" BO_ 178 14;\n";
     let p = write(d.path(), "fd_imu.dbc", &fd);
-    assert_refused(&["--dbc", p.to_str().unwrap()], &p, &["CAN FD", "IMU"]);
+    let (code, err) = tvgw_run(&["--dbc", p.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains(IFACE),
+        "the error is about the interface: {err}"
+    );
+    assert!(!err.contains("classic CAN sockets only"), "{err}");
     // A file that does not exist.
     let missing = d.path().join("missing.dbc");
     assert_refused(&["--dbc", missing.to_str().unwrap()], &missing, &[]);

@@ -23,6 +23,7 @@ fn opts(filters: Option<Vec<IdFilter>>, error_frames: bool) -> BusOptions {
         error_frames,
         recv_own: false,
         recv_timeout: Some(Duration::from_millis(200)),
+        fd: false,
     }
 }
 

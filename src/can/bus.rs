@@ -206,6 +206,14 @@ impl Network {
         self.bus(bus).is_some_and(|b| b.access == Access::ReadWrite)
     }
 
+    /// The names of the CAN FD messages of `bus` (its socket must carry CAN FD frames).
+    pub fn fd_messages(&self, bus: Bus) -> impl Iterator<Item = &str> {
+        self.messages
+            .iter()
+            .filter(move |m| m.bus == bus && m.fd)
+            .map(|m| m.name.as_str())
+    }
+
     /// Set the access of `bus` (where the map leaves it to the outputs: see `crate::config`).
     pub fn set_access(&mut self, bus: Bus, access: Access) {
         if let Some(b) = self.buses.get_mut(bus.index()) {

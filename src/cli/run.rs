@@ -9,7 +9,6 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -86,7 +85,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
     report_unprotected(&gateway);
-    refuse_can_fd(&gateway)?;
     let mut params = config.gateway.clone();
     if let Some(t) = args.trigger {
         params.trigger = t.into();
@@ -99,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .enumerate()
         .map(|(k, iface)| open_bus(iface, &gateway, Bus(k as u8), params.rx_poll_us))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let stop = stop_on_signals()?;
+    let stop = tvgw::rt::io::stop_on_signals(true)?;
     let (recorder, writer) = match &args.record {
         Some(p) => {
             let (r, w) = record::start_buses(p, ifaces.clone(), params.record_queue_frames)
@@ -168,36 +166,9 @@ fn bus_list(net: &Network, ifaces: &[String]) -> String {
     }
 }
 
-/// Refuse at start a network whose frames the gateway reads or sends as CAN FD: the raw
-/// sockets of [`CanBus`] carry classic frames only, so such an input would never arrive
-/// (stale from the first cycle) and such an output would fail on every send. Better one clear
-/// error now than a FAULT or a `tx_errors` count later.
-fn refuse_can_fd(gateway: &Gateway) -> anyhow::Result<()> {
-    let net = gateway.network();
-    let fd: Vec<String> = (0..net.buses.len())
-        .flat_map(|k| {
-            let bus = Bus(k as u8);
-            gateway
-                .subscriptions(bus)
-                .into_iter()
-                .filter_map(move |(id, ext)| net.message_on(bus, id, ext))
-        })
-        .filter(|&i| net.messages[i].fd)
-        .map(|i| net.messages[i].name.clone())
-        .collect();
-    if fd.is_empty() {
-        return Ok(());
-    }
-    anyhow::bail!(
-        "{}: CAN FD messages the gateway reads or sends ({}), and `tvgw run` opens classic CAN sockets only: give those messages a classic length (at most 8 bytes, no CAN FD frame format) or use the offline tools (simulate, replay, decode), which handle CAN FD",
-        net.source,
-        fd.join(", ")
-    )
-}
-
 /// One raw socket on `iface` for `bus`: kernel filters for exactly what `gateway` subscribes
 /// to there, error frames on, own frames not looped back; `recv` returns after `poll_us` [us]
-/// at most.
+/// at most. A CAN FD socket where the bus's DBC has CAN FD messages, else a classic one.
 fn open_bus(
     iface: &str,
     gateway: &Gateway,
@@ -209,27 +180,20 @@ fn open_bus(
         .into_iter()
         .map(|(id, extended)| IdFilter { id, extended })
         .collect();
-    let bus = CanBus::open(
+    let socket = CanBus::open(
         iface,
         &BusOptions {
             filters: Some(filters),
             error_frames: true,
             recv_own: false,
             recv_timeout: Some(Duration::from_micros(u64::from(poll_us))),
+            fd: gateway.network().fd_messages(bus).next().is_some(),
         },
     )?;
-    Ok(Arc::new(bus))
-}
-
-/// Set on SIGINT or SIGTERM (the controlled stop); a second signal while the first is being
-/// handled ends the process at once.
-fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(sig, 1, stop.clone())?;
-        signal_hook::flag::register(sig, stop.clone())?;
+    if socket.is_fd() {
+        tracing::info!("{iface}: CAN FD socket (the DBC has CAN FD messages on this bus)");
     }
-    Ok(stop)
+    Ok(Arc::new(socket))
 }
 
 /// The exit summary on stderr, and as one JSON object on stdout when asked.

@@ -4,7 +4,6 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -106,15 +105,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     error_frames: true,
                     recv_own: false,
                     recv_timeout: Some(Duration::from_millis(50)),
+                    fd: net.fd_messages(Bus(k as u8)).next().is_some(),
                 },
             )?);
             Ok(bus)
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
 
-    let stop = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGINT, stop.clone())?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, stop.clone())?;
+    let stop = tvgw::rt::io::stop_on_signals(false)?;
     let opts = VehicleOptions {
         wait_s: args.wait_s,
         no_wait: args.no_wait,

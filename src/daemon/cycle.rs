@@ -30,7 +30,8 @@ pub(super) struct CycleCtx {
     /// Cycles completed (the watchdog's sign of life).
     pub heartbeat: Arc<AtomicU64>,
     pub params: GatewayParams,
-    pub stats_lines: bool,
+    /// Where the `--stats` lines go (a task on the I/O runtime prints them).
+    pub stats: Option<tokio::sync::mpsc::Sender<StatsSummary>>,
     pub recorder: Option<Recorder>,
     pub stop: Arc<AtomicBool>,
     pub max_cycles: Option<u64>,
@@ -105,8 +106,9 @@ pub(super) fn cycle_thread(mut cx: CycleCtx) -> CycleResult {
         }
         lp.last = report;
         cx.heartbeat.fetch_add(1, Ordering::Relaxed);
-        if cx.stats_lines && now_us >= lp.next_stats_us {
-            eprintln!("tvgw stats: {}", lp.interval.summary());
+        if let Some(lines) = cx.stats.as_ref().filter(|_| now_us >= lp.next_stats_us) {
+            // Never waits: with the printer behind, the line is dropped.
+            let _ = lines.try_send(lp.interval.summary());
             lp.interval.clear();
             lp.next_stats_us = now_us + lp.stats_every_us;
         }

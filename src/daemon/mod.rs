@@ -46,7 +46,8 @@ pub struct GatewayParams {
     /// 250 ms of a full bus, so even a cycle thread stalled for many periods loses nothing.
     /// A frame that finds the queue full is counted and dropped.
     pub rx_queue_frames: usize,
-    /// [us] how long the receive thread blocks before it looks for a stop request.
+    /// [us] how long a blocking receive on a bus waits for a frame (`Transport::recv`, for
+    /// tools); the daemon's receive tasks await frames and do not poll.
     pub rx_poll_us: u32,
     /// [ms] longest controlled stop: after SIGINT/SIGTERM the gateway ramps the correction to
     /// zero; should it not report completion within this time the daemon sends the even split

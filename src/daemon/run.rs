@@ -1,23 +1,30 @@
-//! The daemon's threads and the main thread that watches them.
+//! The daemon's two threads of its own and its tasks on the I/O runtime.
 //!
 //! ```text
-//!  RX thread:    transport --recv (kernel timestamp)--> bounded queue      (rt::RxLoop)
-//!  cycle thread: every period at an absolute deadline:                     (cycle.rs)
-//!                  drain the queue -> Gateway::on_frame(t_rx) ...
-//!                  Gateway::cycle(t_now) -> frames -> transport, record, statistics
-//!  main thread:  signals -> stop request; systemd READY and watchdog pings while the cycle
-//!                  thread makes progress; joins everything, returns the report
+//!  I/O thread (rt::io, tokio current-thread runtime), one task each:
+//!    receive, per bus:  tokio socket --await (kernel timestamp)--> bounded queue  (rt::RxLoop)
+//!    signals:           SIGINT/SIGTERM -> stop request                           (rt::io)
+//!    systemd:           READY after the first cycle, watchdog pings while cycles complete,
+//!                       STOPPING once a stop is requested                        (watch)
+//!    statistics:        the `--stats` lines the cycle thread hands over          (print_stats)
+//!  cycle thread (SCHED_FIFO as deployed; no async code):                          (cycle.rs)
+//!    every period at an absolute deadline (or as the sensor set completes):
+//!      drain the queue -> Gateway::on_frame(t_rx) ... Gateway::cycle(t_now)
+//!      -> frames: one non-blocking write each on the bus's socket; record; statistics
+//!  calling thread: starts everything, joins the cycle thread, returns the report
 //! ```
 //!
-//! Frames reach the gateway only on the cycle thread, in receive order and between two
-//! cycles, so the gateway stays single-threaded and a recorded run replays exactly.
+//! The queue is the one hand-over from the runtime to the cycle thread (a futex wake-up),
+//! and the statistics channel the one back. Frames reach the gateway only on the cycle
+//! thread, in receive order and between two cycles, so the gateway stays single-threaded and
+//! a recorded run replays exactly.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::gateway::{Counters, CycleReport, Gateway};
-use crate::rt::{BusCountersSnapshot, RxLoop, Timebase, Transport};
+use crate::rt::{io, BusCountersSnapshot, RxLoop, Timebase, Transport};
 
 use super::cycle::{cycle_thread, CycleCtx};
 use super::record::Recorder;
@@ -85,7 +92,7 @@ pub struct DaemonReport {
 }
 
 /// Run `gateway` on `bus` (a network of one bus) until a stop request has led through the
-/// controlled stop. Blocks the calling thread, which pings the systemd watchdog.
+/// controlled stop. Blocks the calling thread until the cycle thread ends.
 pub fn run(
     gateway: Gateway,
     bus: Arc<dyn Transport>,
@@ -95,7 +102,7 @@ pub fn run(
 }
 
 /// [`run`] on one transport per bus of the gateway's network (`buses[k]` is bus `k`): one
-/// receive thread per bus into one queue, each frame sent on its bus's transport.
+/// receive task per bus into one queue, each frame sent on its bus's transport.
 pub fn run_buses(
     mut gateway: Gateway,
     buses: Vec<Arc<dyn Transport>>,
@@ -124,6 +131,17 @@ pub fn run_buses(
     gateway.set_trigger_mode(params.trigger);
     let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
+    let (stats, printer) = if opts.stats {
+        let (tx, rx) = tokio::sync::mpsc::channel(STATS_QUEUE);
+        (Some(tx), Some(io::spawn(print_stats(rx))?))
+    } else {
+        (None, None)
+    };
+    let watchdog = io::spawn(watch(
+        heartbeat.clone(),
+        opts.systemd.clone(),
+        opts.stop.clone(),
+    ))?;
     let cx = CycleCtx {
         gateway,
         buses: buses.clone(),
@@ -131,7 +149,7 @@ pub fn run_buses(
         tb,
         heartbeat: heartbeat.clone(),
         params,
-        stats_lines: opts.stats,
+        stats,
         recorder: opts.recorder,
         stop: opts.stop.clone(),
         max_cycles: opts.max_cycles,
@@ -139,10 +157,15 @@ pub fn run_buses(
     let cycle = std::thread::Builder::new()
         .name("tvgw-cycle".into())
         .spawn(move || cycle_thread(cx))?;
-    watch(&cycle, &heartbeat, &opts.systemd, &opts.stop);
     let result = cycle
         .join()
         .map_err(|_| std::io::Error::other("the cycle thread panicked"))?;
+    watchdog.abort();
+    io::join(watchdog)?;
+    if let Some(p) = printer {
+        // The cycle thread's sender is gone with it: the task prints what is left and ends.
+        io::join(p)?;
+    }
     let rx_queue_dropped = result.rx.stop()?;
     Ok(DaemonReport {
         stats: result.stats,
@@ -160,21 +183,28 @@ pub fn run_buses(
     })
 }
 
-/// Until the cycle thread ends: READY after the first cycle, watchdog pings while cycles
-/// complete, STOPPING once a stop is requested.
-fn watch<T>(
-    cycle: &std::thread::JoinHandle<T>,
-    heartbeat: &AtomicU64,
-    sd: &Systemd,
-    stop: &AtomicBool,
-) {
+/// Statistics lines waiting to be printed; the cycle thread drops a line rather than wait.
+const STATS_QUEUE: usize = 4;
+
+/// Print each `--stats` line the cycle thread hands over, until it is gone.
+async fn print_stats(mut lines: tokio::sync::mpsc::Receiver<StatsSummary>) {
+    while let Some(s) = lines.recv().await {
+        eprintln!("tvgw stats: {s}");
+    }
+}
+
+/// Until aborted (when the cycle thread has ended): READY after the first cycle, watchdog
+/// pings while cycles complete, STOPPING once a stop is requested. Looks every 20 ms.
+async fn watch(heartbeat: Arc<AtomicU64>, sd: Systemd, stop: Arc<AtomicBool>) {
     let ping_every = sd.ping_interval();
     let mut ready = false;
     let mut stopping_told = false;
     let mut last_beat = 0;
     let mut last_ping = Instant::now();
-    while !cycle.is_finished() {
-        std::thread::sleep(Duration::from_millis(20));
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
         let beat = heartbeat.load(Ordering::Relaxed);
         if !ready && beat > 0 {
             sd.ready("cycling");

@@ -1,12 +1,17 @@
 //! An in-process bus for tests and benchmarks: two (or more) nodes joined by channels, with
 //! the semantics of a CAN bus that the daemon relies on (every frame a node sends reaches
 //! every other node, in order, stamped with its arrival time), counted as a socket counts.
-//! No kernel CAN needed.
+//! No kernel CAN needed. Its receive runs on the I/O runtime as a socket's does (a tokio
+//! channel in place of the socket), so the benchmarks measure the same hand-over.
 
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime};
 
+use tokio::runtime::Handle;
+use tokio::sync::mpsc::{unbounded_channel, UnboundedReceiver, UnboundedSender};
+use tokio::task::JoinHandle;
+
+use super::rx::Deliver;
 use super::transport::{
     bump, BusCounters, BusCountersSnapshot, Received, Transport, TransportError,
 };
@@ -15,11 +20,11 @@ use crate::can::CanFrame;
 /// A frame in flight and the time it was put on the bus.
 type Wire = (CanFrame, SystemTime);
 /// Every node's inbox, by node index.
-type Peers = Arc<Mutex<Vec<(usize, Sender<Wire>)>>>;
+type Peers = Arc<Mutex<Vec<(usize, UnboundedSender<Wire>)>>>;
 
 /// One node on a [`bus`].
 pub struct Node {
-    rx: Mutex<Receiver<Wire>>,
+    rx: tokio::sync::Mutex<UnboundedReceiver<Wire>>,
     peers: Peers,
     index: usize,
     poll: Duration,
@@ -31,12 +36,12 @@ pub fn bus(n: usize, poll: Duration) -> Vec<Node> {
     let peers: Peers = Arc::new(Mutex::new(Vec::with_capacity(n)));
     let mut nodes = Vec::with_capacity(n);
     for index in 0..n {
-        let (tx, rx) = channel();
+        let (tx, rx) = unbounded_channel();
         if let Ok(mut p) = peers.lock() {
             p.push((index, tx));
         }
         nodes.push(Node {
-            rx: Mutex::new(rx),
+            rx: tokio::sync::Mutex::new(rx),
             peers: peers.clone(),
             index,
             poll,
@@ -46,23 +51,31 @@ pub fn bus(n: usize, poll: Duration) -> Vec<Node> {
     nodes
 }
 
+impl Node {
+    /// The next frame; pending while none is there. Every other sender gone: pending forever
+    /// (a bus with nobody else on it is silent, not broken).
+    async fn recv_async(&self) -> Result<Received<CanFrame>, TransportError> {
+        let mut rx = self.rx.lock().await;
+        match rx.recv().await {
+            Some((frame, rx_time)) => {
+                bump(&self.counters.rx_frames);
+                Ok(Received::Frame { frame, rx_time })
+            }
+            None => std::future::pending().await,
+        }
+    }
+}
+
 impl Transport for Node {
     fn recv(&self) -> Result<Option<Received<CanFrame>>, TransportError> {
-        let rx = self.rx.lock().map_err(|_| TransportError::Receive {
+        let rt = super::io::handle().map_err(|source| TransportError::Receive {
             iface: "loopback".into(),
-            source: std::io::Error::other("poisoned"),
+            source,
         })?;
-        match rx.recv_timeout(self.poll) {
-            Ok((frame, rx_time)) => {
-                bump(&self.counters.rx_frames);
-                Ok(Some(Received::Frame { frame, rx_time }))
-            }
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => {
-                std::thread::sleep(self.poll);
-                Ok(None)
-            }
-        }
+        let poll = self.poll;
+        rt.block_on(async { tokio::time::timeout(poll, self.recv_async()).await })
+            .ok()
+            .transpose()
     }
 
     fn send(&self, frame: &CanFrame) -> Result<(), TransportError> {
@@ -83,6 +96,13 @@ impl Transport for Node {
 
     fn counters(&self) -> BusCountersSnapshot {
         self.counters.snapshot()
+    }
+
+    fn spawn_receive(self: Arc<Self>, rt: &Handle, deliver: Deliver) -> JoinHandle<()> {
+        rt.spawn(async move {
+            let node = &*self;
+            deliver.run(|| node.recv_async()).await;
+        })
     }
 }
 

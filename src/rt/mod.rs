@@ -5,7 +5,9 @@
 //!   transport errors and counters;
 //! * [`socket`]: the SocketCAN transport (kernel filters, error frames, receive timestamps);
 //! * [`loopback`]: an in-process bus for tests and benchmarks;
-//! * [`rx`]: the receive loop, a thread of its own feeding a bounded queue;
+//! * [`io`]: the I/O runtime, one tokio current-thread runtime on a thread of its own, where
+//!   every receive (and the daemon's signals, systemd notifications and statistics) runs;
+//! * [`rx`]: the receive path, a task per bus on that runtime feeding one bounded queue;
 //! * [`deadline`]: periodic wake-ups at absolute deadlines on `CLOCK_MONOTONIC`;
 //! * [`sched`]: SCHED_FIFO priority, CPU affinity, memory locking;
 //! * [`clock`]: the timebase (monotonic time from a wall-clock anchor, in microseconds) that
@@ -19,6 +21,7 @@
 pub mod clock;
 pub mod deadline;
 pub mod histogram;
+pub mod io;
 pub mod loopback;
 pub mod rate_limit;
 pub mod rx;
@@ -30,7 +33,7 @@ pub use clock::Timebase;
 pub use deadline::{DeadlineTimer, Wakeup};
 pub use histogram::{Histogram, Percentiles};
 pub use rate_limit::RateLimit;
-pub use rx::{RxItem, RxLoop};
+pub use rx::{Deliver, RxItem, RxLoop};
 pub use transport::{
     BusCounters, BusCountersSnapshot, BusError, Received, Transport, TransportError,
 };

@@ -1,25 +1,29 @@
-//! The receive loop: a thread of its own per bus that blocks in [`Transport::recv`] and hands
-//! every frame, stamped with its receive time and its bus, to the thread that runs the cycle,
-//! through one bounded queue (each bus's frames in their order, the buses' interleaved as
-//! their threads received them). The
-//! daemon feeds the gateway from it, the real-time simulated vehicle its motors.
+//! The receive path: one task per bus on the I/O runtime ([`io`](super::io)) waits on its
+//! transport (socketcan's tokio socket, or the loopback bus) and hands every frame, stamped
+//! with its receive time and its bus, to the thread that runs the cycle, through one bounded
+//! queue (each bus's frames in their order, the buses' interleaved as their tasks received
+//! them). The daemon feeds the gateway from it, the real-time simulated vehicle its motors.
 //!
-//! The queue is a bounded `sync_channel`: no allocation per frame, and a full queue drops
-//! (and counts) a frame rather than blocking the receive thread. Error frames and receive
+//! The queue is a bounded `sync_channel`, the one point where the I/O runtime and a timing
+//! thread meet: the task puts a frame in without blocking and the consuming thread, blocked
+//! in [`RxLoop::next_within`] or polling [`RxLoop::try_next`], takes it out with no async code
+//! of its own; one futex wake-up is the whole hand-over. No allocation per frame, and a full
+//! queue drops (and counts) a frame rather than stalling the task. Error frames and receive
 //! failures are counted by the transport itself ([`Transport::counters`]) and logged here, at
 //! most once a second per kind, except bus-off, which is always logged: it stops all traffic
 //! until the controller restarts, and the inputs will go stale.
 
 use std::io;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, SystemTime};
+
+use tokio::task::JoinHandle;
 
 use super::clock::{wall_us, Timebase};
 use super::rate_limit::RateLimit;
-use super::transport::{bump, Received, Transport};
+use super::transport::{bump, Received, Transport, TransportError};
 use crate::can::{Bus, CanFrame};
 
 /// A received frame on its way to the cycle.
@@ -34,17 +38,17 @@ pub struct RxItem {
     pub frame: CanFrame,
 }
 
-/// The running receive threads and the consuming end of their queue.
+/// The running receive tasks and the consuming end of their queue.
 pub struct RxLoop {
+    name: String,
     queue: Receiver<RxItem>,
-    stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
-    handles: Vec<JoinHandle<()>>,
+    tasks: Vec<JoinHandle<()>>,
 }
 
 impl RxLoop {
-    /// Receive from `bus` (the network's one bus, [`Bus::MAIN`]) on a thread called `name`,
-    /// stamping frames in `tb`; at most `capacity` frames wait in the queue.
+    /// Receive from `bus` (the network's one bus, [`Bus::MAIN`]), stamping frames in `tb`; at
+    /// most `capacity` frames wait in the queue. `name` names the loop in errors.
     pub fn spawn(
         name: &str,
         bus: Arc<dyn Transport>,
@@ -54,44 +58,29 @@ impl RxLoop {
         Self::spawn_buses(name, vec![bus], tb, capacity)
     }
 
-    /// Receive from each of `buses` (bus `k` is [`Bus`]`(k)`) on a thread of its own, called
-    /// `name` and the bus number, into one queue of at most `capacity` frames.
+    /// Receive from each of `buses` (bus `k` is [`Bus`]`(k)`) in a task of its own on the I/O
+    /// runtime, into one queue of at most `capacity` frames.
     pub fn spawn_buses(
         name: &str,
         buses: Vec<Arc<dyn Transport>>,
         tb: Timebase,
         capacity: usize,
     ) -> io::Result<RxLoop> {
+        let rt = super::io::handle()?;
         let (tx, queue) = sync_channel(capacity.max(1));
-        let stop = Arc::new(AtomicBool::new(false));
         let dropped = Arc::new(AtomicU64::new(0));
-        let mut rx = RxLoop {
-            queue,
-            stop,
-            dropped,
-            handles: Vec::with_capacity(buses.len()),
-        };
-        let several = buses.len() > 1;
+        let mut tasks = Vec::with_capacity(buses.len());
         for (k, transport) in buses.into_iter().enumerate() {
-            let (stop, dropped, tx) = (rx.stop.clone(), rx.dropped.clone(), tx.clone());
             let bus = Bus(u8::try_from(k).map_err(|_| io::Error::other("too many buses"))?);
-            let thread = if several {
-                format!("{name}{k}")
-            } else {
-                name.to_string()
-            };
-            let spawned = std::thread::Builder::new()
-                .name(thread)
-                .spawn(move || receive(&*transport, bus, &tx, tb, &stop, &dropped));
-            match spawned {
-                Ok(h) => rx.handles.push(h),
-                Err(e) => {
-                    let _ = rx.stop();
-                    return Err(e);
-                }
-            }
+            let deliver = Deliver::new(bus, tx.clone(), tb, dropped.clone());
+            tasks.push(transport.spawn_receive(&rt, deliver));
         }
-        Ok(rx)
+        Ok(RxLoop {
+            name: name.to_string(),
+            queue,
+            dropped,
+            tasks,
+        })
     }
 
     /// The oldest queued frame, if any; never blocks.
@@ -100,7 +89,7 @@ impl RxLoop {
     }
 
     /// The oldest queued frame, waiting for one at most `timeout` (no wait for zero). Should
-    /// the receive thread be gone, the whole timeout is slept (no busy loop).
+    /// every receive task be gone, the whole timeout is slept (no busy loop).
     pub fn next_within(&self, timeout: Duration) -> Option<RxItem> {
         if timeout.is_zero() {
             return self.try_next();
@@ -120,74 +109,133 @@ impl RxLoop {
         self.dropped.load(Ordering::Relaxed)
     }
 
-    /// End the threads (within the transports' poll interval) and wait for them; the frames
-    /// dropped over the whole run.
+    /// End the receive tasks and wait for them; the frames dropped over the whole run. Call
+    /// it from a thread of its own, not from a task of the I/O runtime.
     pub fn stop(self) -> io::Result<u64> {
-        self.stop.store(true, Ordering::Relaxed);
         let mut panicked = false;
-        for h in self.handles {
-            panicked |= h.join().is_err();
+        for t in &self.tasks {
+            t.abort();
+        }
+        for t in self.tasks {
+            panicked |= super::io::join(t).is_err();
         }
         if panicked {
-            return Err(io::Error::other("a receive thread panicked"));
+            return Err(io::Error::other(format!(
+                "{}: a receive task panicked",
+                self.name
+            )));
         }
         Ok(self.dropped.load(Ordering::Relaxed))
     }
 }
 
-fn receive(
-    transport: &dyn Transport,
+/// What a transport's receive task does with each receive: stamp a frame and queue it, count
+/// and log the rest. One per bus, owned by its task.
+pub struct Deliver {
     bus: Bus,
-    queue: &SyncSender<RxItem>,
+    queue: SyncSender<RxItem>,
     tb: Timebase,
-    stop: &AtomicBool,
-    dropped: &AtomicU64,
-) {
-    let second = Duration::from_secs(1);
-    let (mut err_log, mut errframe_log, mut drop_log) = (
-        RateLimit::new(second),
-        RateLimit::new(second),
-        RateLimit::new(second),
-    );
-    while !stop.load(Ordering::Relaxed) {
-        match transport.recv() {
-            Ok(None) => {}
-            Ok(Some(Received::Frame { frame, rx_time })) => {
-                let now_us = tb.now_us();
-                let t_us = tb.from_wall(rx_time, wall_us(SystemTime::now()), now_us);
-                match queue.try_send(RxItem { t_us, bus, frame }) {
-                    Ok(()) => {}
-                    Err(TrySendError::Full(_)) => {
-                        bump(dropped);
-                        if let Some(held) = drop_log.allow(now_us) {
-                            tracing::warn!(
-                                "receive queue full: frame {:#x} dropped ({held} more since the last report)",
-                                frame.raw_id()
-                            );
-                        }
-                    }
-                    Err(TrySendError::Disconnected(_)) => break,
-                }
-            }
-            Ok(Some(Received::Error { error, .. })) => {
+    dropped: Arc<AtomicU64>,
+    err_log: RateLimit,
+    errframe_log: RateLimit,
+    drop_log: RateLimit,
+}
+
+/// What the receive task does next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Next {
+    /// Receive the next frame.
+    Receive,
+    /// The receive failed: wait [`Deliver::BACK_OFF`] first (a persistent failure, such as an
+    /// interface that is down, must not spin the I/O thread).
+    BackOff,
+    /// Nobody takes frames any more: end the task.
+    End,
+}
+
+impl Deliver {
+    /// How long a receive task waits after a failed receive.
+    pub const BACK_OFF: Duration = Duration::from_millis(10);
+
+    fn new(bus: Bus, queue: SyncSender<RxItem>, tb: Timebase, dropped: Arc<AtomicU64>) -> Self {
+        let second = Duration::from_secs(1);
+        Deliver {
+            bus,
+            queue,
+            tb,
+            dropped,
+            err_log: RateLimit::new(second),
+            errframe_log: RateLimit::new(second),
+            drop_log: RateLimit::new(second),
+        }
+    }
+
+    /// Take one receive's result.
+    pub fn take(&mut self, got: Result<Received<CanFrame>, TransportError>) -> Next {
+        match got {
+            Ok(Received::Frame { frame, rx_time }) => self.queue_frame(frame, rx_time),
+            Ok(Received::Error { error, .. }) => {
                 if error.bus_off {
                     tracing::error!("CAN bus-off: {}", error.description);
                 } else if error.restarted {
                     tracing::warn!("CAN controller restarted after bus-off");
-                } else if let Some(held) = errframe_log.allow(tb.now_us()) {
+                } else if let Some(held) = self.errframe_log.allow(self.tb.now_us()) {
                     tracing::warn!(
                         "CAN error frame {:#x}: {} ({held} more since the last report)",
                         error.class_bits,
                         error.description
                     );
                 }
+                Next::Receive
             }
             Err(e) => {
-                if let Some(held) = err_log.allow(tb.now_us()) {
+                if let Some(held) = self.err_log.allow(self.tb.now_us()) {
                     tracing::warn!("{e} ({held} more since the last report)");
                 }
-                // A persistent failure (interface down) must not spin a core.
-                std::thread::sleep(Duration::from_millis(10));
+                Next::BackOff
+            }
+        }
+    }
+
+    fn queue_frame(&mut self, frame: CanFrame, rx_time: SystemTime) -> Next {
+        let now_us = self.tb.now_us();
+        let t_us = self
+            .tb
+            .from_wall(rx_time, wall_us(SystemTime::now()), now_us);
+        let item = RxItem {
+            t_us,
+            bus: self.bus,
+            frame,
+        };
+        match self.queue.try_send(item) {
+            Ok(()) => Next::Receive,
+            Err(TrySendError::Full(_)) => {
+                bump(&self.dropped);
+                if let Some(held) = self.drop_log.allow(now_us) {
+                    tracing::warn!(
+                        "receive queue full: frame {:#x} dropped ({held} more since the last report)",
+                        frame.raw_id()
+                    );
+                }
+                Next::Receive
+            }
+            Err(TrySendError::Disconnected(_)) => Next::End,
+        }
+    }
+}
+
+impl Deliver {
+    /// The whole receive task: `recv` again and again, each result taken as [`Deliver::take`]
+    /// says, until nobody takes frames any more (or the task is aborted).
+    pub async fn run<Fut>(mut self, mut recv: impl FnMut() -> Fut)
+    where
+        Fut: std::future::Future<Output = Result<Received<CanFrame>, TransportError>>,
+    {
+        loop {
+            match self.take(recv().await) {
+                Next::Receive => {}
+                Next::BackOff => tokio::time::sleep(Self::BACK_OFF).await,
+                Next::End => return,
             }
         }
     }

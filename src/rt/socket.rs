@@ -1,4 +1,5 @@
-//! SocketCAN transport: a thin shell over the `socketcan` crate for classic CAN raw sockets.
+//! SocketCAN transport: a thin shell over the `socketcan` crate's tokio raw sockets, classic
+//! CAN or CAN FD (a bus whose DBC has CAN FD messages: up to 64 bytes a frame).
 //!
 //! What it adds to a bare socket is what a gateway needs at the bus edge:
 //! - kernel acceptance filters for exactly the IDs the signal map subscribes to, so the
@@ -7,23 +8,31 @@
 //!   [`BusError`] values next to the data frames, never mistaken for data;
 //! - a receive timestamp per frame, taken by the kernel when the frame entered the socket
 //!   layer (`SO_TIMESTAMPNS`), not when user space got around to reading it;
-//! - sends that tell a full transmit queue (`ENOBUFS`) apart from other failures, and
-//!   counters for all of it ([`BusCounters`]) that any thread may read.
+//! - sends that tell a full transmit queue (`ENOBUFS`, or a full socket buffer) apart from
+//!   other failures, and counters for all of it ([`BusCounters`]) that any thread may read.
+//!
+//! The socket is non-blocking and registered with the I/O runtime ([`io`](super::io)): its
+//! receive task awaits frames there, and a send is one non-blocking `write` on the caller's
+//! thread (the cycle thread), past the runtime, so the cycle never waits on it.
 //!
 //! Frames cross this edge as [`embedded_can::Frame`] values: the codec's own frame type or
 //! any other implementation converts in and out through [`to_socketcan`] and [`from_socketcan`],
 //! so nothing past this module depends on socketcan's types.
 
 use std::io;
+use std::sync::Arc;
 use std::time::{Duration, SystemTime};
 
 use embedded_can::Frame as _;
-use socketcan::{CanFilter, CanSocket, Socket, SocketOptions};
+use socketcan::{CanAnyFrame, CanFilter, SocketOptions};
+use tokio::runtime::Handle;
+use tokio::task::JoinHandle;
 
+use super::rx::Deliver;
 use super::transport::{
     bump, BusCounters, BusCountersSnapshot, BusError, Received, Transport, TransportError,
 };
-use crate::can::frame::raw_id;
+use crate::can::frame::{raw_id, CANFD_FDF};
 use crate::can::CanFrame;
 
 /// `CAN_EFF_FLAG`: the ID word carries a 29-bit extended identifier.
@@ -73,9 +82,12 @@ pub struct BusOptions {
     pub error_frames: bool,
     /// Receive the frames this socket sends itself (off in a gateway; useful in tests).
     pub recv_own: bool,
-    /// How long [`CanBus::recv`] blocks before it returns `Ok(None)`; `None` blocks forever.
-    /// A receive thread uses it to notice a stop request.
+    /// How long the blocking [`CanBus::recv`] waits before it returns `Ok(None)`; `None`
+    /// waits for ever. The receive task does not use it.
     pub recv_timeout: Option<Duration>,
+    /// A CAN FD socket (`CAN_RAW_FD_FRAMES`): CAN FD frames in and out besides classic ones.
+    /// The interface must carry CAN FD (MTU 72), or sending an FD frame fails.
+    pub fd: bool,
 }
 
 impl Default for BusOptions {
@@ -85,61 +97,57 @@ impl Default for BusOptions {
             error_frames: true,
             recv_own: false,
             recv_timeout: Some(Duration::from_millis(100)),
+            fd: false,
         }
     }
 }
 
-/// A raw classic-CAN socket bound to one interface.
+/// socketcan's tokio raw socket, classic or CAN FD.
+#[derive(Debug)]
+enum Sock {
+    Classic(socketcan::tokio::CanSocket),
+    Fd(socketcan::tokio::CanFdSocket),
+}
+
+/// A raw CAN socket (classic, or CAN FD with [`BusOptions::fd`]) bound to one interface.
 ///
-/// `recv` and `send` take `&self`: one thread may block in `recv` while another sends on the
-/// same socket. A gateway usually opens two, a filtered receive socket and a transmit socket
-/// with no filters (`Some(vec![])`) so that its receive queue never fills.
+/// `recv` and `send` take `&self`: the receive task awaits frames while another thread sends
+/// on the same socket. A gateway usually opens two, a filtered receive socket and a transmit
+/// socket with no filters (`Some(vec![])`) so that its receive queue never fills.
 #[derive(Debug)]
 pub struct CanBus {
-    socket: CanSocket,
+    socket: Sock,
     iface: String,
+    rt: Handle,
+    recv_timeout: Option<Duration>,
     counters: BusCounters,
 }
 
 impl CanBus {
-    /// Open a raw socket on `iface` with `options`.
+    /// Open a raw socket on `iface` with `options`, registered with the I/O runtime.
     pub fn open(iface: &str, options: &BusOptions) -> Result<CanBus, TransportError> {
-        let socket = CanSocket::open(iface).map_err(|source| TransportError::Open {
+        let open_err = |source| TransportError::Open {
             iface: iface.to_string(),
             source,
-        })?;
-        let set = |option: &'static str, r: io::Result<()>| {
-            r.map_err(|source| TransportError::SetOption {
-                iface: iface.to_string(),
-                option,
-                source,
-            })
         };
-        match &options.filters {
-            None => set("the accept-all filter", socket.set_filter_accept_all())?,
-            Some(f) if f.is_empty() => set("the drop-all filter", socket.set_filter_drop_all())?,
-            Some(f) => {
-                let kernel: Vec<CanFilter> = f.iter().map(|f| f.to_kernel()).collect();
-                set("the receive filters", socket.set_filters(&kernel))?;
+        let rt = super::io::handle().map_err(open_err)?;
+        let socket = {
+            let _in_runtime = rt.enter();
+            if options.fd {
+                Sock::Fd(socketcan::tokio::CanFdSocket::open(iface).map_err(open_err)?)
+            } else {
+                Sock::Classic(socketcan::tokio::CanSocket::open(iface).map_err(open_err)?)
             }
+        };
+        match &socket {
+            Sock::Classic(s) => configure(s, iface, options)?,
+            Sock::Fd(s) => configure(s, iface, options)?,
         }
-        if options.error_frames {
-            set("the error filter", socket.set_error_filter_accept_all())?;
-        } else {
-            set("the error filter", socket.set_error_filter_drop_all())?;
-        }
-        set(
-            "CAN_RAW_RECV_OWN_MSGS",
-            socket.set_recv_own_msgs(options.recv_own),
-        )?;
-        set("SO_TIMESTAMPNS", socket.set_recv_timestamp(true))?;
-        set(
-            "the receive timeout",
-            socket.set_read_timeout(options.recv_timeout),
-        )?;
         Ok(CanBus {
             socket,
             iface: iface.to_string(),
+            rt,
+            recv_timeout: options.recv_timeout,
             counters: BusCounters::default(),
         })
     }
@@ -149,88 +157,157 @@ impl CanBus {
         &self.iface
     }
 
+    /// A CAN FD socket.
+    pub fn is_fd(&self) -> bool {
+        matches!(self.socket, Sock::Fd(_))
+    }
+
     /// The socket's counters.
     pub fn counters(&self) -> &BusCounters {
         &self.counters
     }
 
-    /// Block until a frame or an error frame arrives; `Ok(None)` when the receive timeout
-    /// passed or a signal interrupted the call. A received frame that `F` cannot hold (none
-    /// should exist on a classic CAN socket) counts as a receive error.
+    /// Wait until a frame or an error frame arrives; `Ok(None)` when the receive timeout
+    /// passed. A received frame that `F` cannot hold (a CAN FD frame, unless `F` is
+    /// socketcan's or ours through [`Transport::recv`]) counts as a receive error. Not on a
+    /// task of the I/O runtime.
     pub fn recv<F: embedded_can::Frame>(&self) -> Result<Option<Received<F>>, TransportError> {
-        let (frame, ts) = match self.socket.read_frame_with_timestamps() {
-            Ok(v) => v,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock
-                        | io::ErrorKind::TimedOut
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                return Ok(None)
-            }
-            Err(source) => {
-                bump(&self.counters.rx_errors);
-                return Err(TransportError::Receive {
-                    iface: self.iface.clone(),
-                    source,
-                });
-            }
-        };
-        // The kernel stamps every frame once SO_TIMESTAMPNS is on; should a control message be
-        // missing all the same, the time of reading is the next best thing.
-        let rx_time = ts.socket.unwrap_or_else(SystemTime::now);
-        match frame {
-            socketcan::CanFrame::Error(e) => {
-                let bits = e.error_bits();
-                let error = BusError {
-                    class_bits: bits,
-                    bus_off: bits & ERR_BUSOFF != 0,
-                    restarted: bits & ERR_RESTARTED != 0,
-                    description: e.into_error().to_string(),
-                };
-                bump(&self.counters.rx_error_frames);
-                if error.bus_off {
-                    bump(&self.counters.bus_off);
-                }
-                Ok(Some(Received::Error { error, rx_time }))
-            }
-            other => match from_socketcan(&other) {
-                Some(frame) => {
-                    bump(&self.counters.rx_frames);
-                    Ok(Some(Received::Frame { frame, rx_time }))
-                }
-                None => {
-                    bump(&self.counters.rx_errors);
-                    Err(TransportError::Receive {
-                        iface: self.iface.clone(),
-                        source: io::Error::new(
-                            io::ErrorKind::InvalidData,
-                            "received frame not representable in the frame type",
-                        ),
-                    })
-                }
-            },
+        self.blocking(self.recv_as(from_socketcan_any::<F>))
+    }
+
+    /// The next frame or error frame as our [`CanFrame`] (CAN FD frames with their flags),
+    /// awaited on the I/O runtime.
+    pub async fn recv_async(&self) -> Result<Received<CanFrame>, TransportError> {
+        self.recv_as(frame_of).await
+    }
+
+    /// `fut` on the I/O runtime, waited for on this thread at most the receive timeout.
+    fn blocking<T>(
+        &self,
+        fut: impl std::future::Future<Output = Result<T, TransportError>>,
+    ) -> Result<Option<T>, TransportError> {
+        match self.recv_timeout {
+            Some(t) => self
+                .rt
+                .block_on(async { tokio::time::timeout(t, fut).await })
+                .ok()
+                .transpose(),
+            None => self.rt.block_on(fut).map(Some),
         }
     }
 
-    /// Send one frame. A full transmit queue is [`TransportError::QueueFull`] (the frame is
-    /// dropped, not retried: in a 5 ms loop the next cycle's frame supersedes it).
+    /// The next frame or error frame, its data frames through `convert`. A signal
+    /// interrupting the read is no frame: the read goes on.
+    async fn recv_as<F>(
+        &self,
+        convert: impl Fn(&CanAnyFrame) -> Option<F>,
+    ) -> Result<Received<F>, TransportError> {
+        loop {
+            let read = match &self.socket {
+                Sock::Classic(s) => s
+                    .read_frame_with_timestamps()
+                    .await
+                    .map(|(f, ts)| (CanAnyFrame::from(f), ts)),
+                Sock::Fd(s) => s.read_frame_with_timestamps().await,
+            };
+            match read {
+                Ok((frame, ts)) => {
+                    // The kernel stamps every frame once SO_TIMESTAMPNS is on; should a control
+                    // message be missing all the same, the time of reading is the next best.
+                    let rx_time = ts.socket.unwrap_or_else(SystemTime::now);
+                    return self.received(frame, rx_time, &convert);
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    bump(&self.counters.rx_errors);
+                    return Err(TransportError::Receive {
+                        iface: self.iface.clone(),
+                        source,
+                    });
+                }
+            }
+        }
+    }
+
+    /// A frame read from the socket, counted and converted.
+    fn received<F>(
+        &self,
+        frame: CanAnyFrame,
+        rx_time: SystemTime,
+        convert: impl Fn(&CanAnyFrame) -> Option<F>,
+    ) -> Result<Received<F>, TransportError> {
+        if let CanAnyFrame::Error(e) = frame {
+            let bits = e.error_bits();
+            let error = BusError {
+                class_bits: bits,
+                bus_off: bits & ERR_BUSOFF != 0,
+                restarted: bits & ERR_RESTARTED != 0,
+                description: e.into_error().to_string(),
+            };
+            bump(&self.counters.rx_error_frames);
+            if error.bus_off {
+                bump(&self.counters.bus_off);
+            }
+            return Ok(Received::Error { error, rx_time });
+        }
+        match convert(&frame) {
+            Some(frame) => {
+                bump(&self.counters.rx_frames);
+                Ok(Received::Frame { frame, rx_time })
+            }
+            None => {
+                bump(&self.counters.rx_errors);
+                Err(TransportError::Receive {
+                    iface: self.iface.clone(),
+                    source: io::Error::new(
+                        io::ErrorKind::InvalidData,
+                        "received frame not representable in the frame type",
+                    ),
+                })
+            }
+        }
+    }
+
+    /// Send one frame without blocking. A full transmit queue (`ENOBUFS`, or the socket's send
+    /// buffer full) is [`TransportError::QueueFull`] (the frame is dropped, not retried: in a
+    /// 5 ms loop the next cycle's frame supersedes it). A frame of more than 8 bytes goes out
+    /// as CAN FD, which needs a CAN FD socket.
     pub fn send<F: embedded_can::Frame>(&self, frame: &F) -> Result<(), TransportError> {
-        let Some(sc) = to_socketcan(frame) else {
+        self.write(raw_id(frame.id()), to_socketcan_any(frame, 0))
+    }
+
+    /// Write one frame; `id` names it in errors.
+    fn write(&self, id: u32, frame: Option<CanAnyFrame>) -> Result<(), TransportError> {
+        let unrepresentable = |why| {
             bump(&self.counters.tx_errors);
-            return Err(TransportError::Unrepresentable {
+            Err(TransportError::Unrepresentable {
                 iface: self.iface.clone(),
-                id: raw_id(frame.id()),
-            });
+                id,
+                why,
+            })
         };
-        match self.socket.write_frame(&sc) {
+        let written = match (&self.socket, frame) {
+            (_, None) | (_, Some(CanAnyFrame::Error(_))) => {
+                return unrepresentable("not a CAN or CAN FD data or remote frame")
+            }
+            (Sock::Classic(_), Some(CanAnyFrame::Fd(_))) => {
+                return unrepresentable("a CAN FD frame on a classic CAN socket")
+            }
+            (Sock::Classic(s), Some(CanAnyFrame::Normal(f))) => s.try_write_frame(f.into()),
+            (Sock::Classic(s), Some(CanAnyFrame::Remote(f))) => s.try_write_frame(f.into()),
+            (Sock::Fd(s), Some(CanAnyFrame::Fd(f))) => s.try_write_frame(&f),
+            (Sock::Fd(s), Some(CanAnyFrame::Normal(f))) => s.try_write_frame(&f),
+            (Sock::Fd(s), Some(CanAnyFrame::Remote(f))) => s.try_write_frame(&f),
+        };
+        match written {
             Ok(()) => {
                 bump(&self.counters.tx_frames);
                 Ok(())
             }
-            Err(e) if e.raw_os_error() == Some(libc::ENOBUFS) => {
+            Err(e)
+                if e.raw_os_error() == Some(libc::ENOBUFS)
+                    || e.kind() == io::ErrorKind::WouldBlock =>
+            {
                 bump(&self.counters.tx_queue_full);
                 Err(TransportError::QueueFull {
                     iface: self.iface.clone(),
@@ -247,15 +324,59 @@ impl CanBus {
     }
 }
 
+/// Filters, error frames, own frames and receive timestamps as `options` say.
+fn configure<S: SocketOptions>(
+    socket: &S,
+    iface: &str,
+    options: &BusOptions,
+) -> Result<(), TransportError> {
+    let set = |option: &'static str, r: io::Result<()>| {
+        r.map_err(|source| TransportError::SetOption {
+            iface: iface.to_string(),
+            option,
+            source,
+        })
+    };
+    match &options.filters {
+        None => set("the accept-all filter", socket.set_filter_accept_all())?,
+        Some(f) if f.is_empty() => set("the drop-all filter", socket.set_filter_drop_all())?,
+        Some(f) => {
+            let kernel: Vec<CanFilter> = f.iter().map(|f| f.to_kernel()).collect();
+            set("the receive filters", socket.set_filters(&kernel))?;
+        }
+    }
+    if options.error_frames {
+        set("the error filter", socket.set_error_filter_accept_all())?;
+    } else {
+        set("the error filter", socket.set_error_filter_drop_all())?;
+    }
+    set(
+        "CAN_RAW_RECV_OWN_MSGS",
+        socket.set_recv_own_msgs(options.recv_own),
+    )?;
+    set("SO_TIMESTAMPNS", socket.set_recv_timestamp(true))
+}
+
 impl Transport for CanBus {
     fn recv(&self) -> Result<Option<Received<CanFrame>>, TransportError> {
-        CanBus::recv::<CanFrame>(self)
+        self.blocking(self.recv_async())
     }
     fn send(&self, frame: &CanFrame) -> Result<(), TransportError> {
-        CanBus::send(self, frame)
+        let flags = if frame.is_fd() {
+            frame.fd_flags() | CANFD_FDF
+        } else {
+            0
+        };
+        self.write(frame.raw_id(), to_socketcan_any(frame, flags))
     }
     fn counters(&self) -> BusCountersSnapshot {
         CanBus::counters(self).snapshot()
+    }
+    fn spawn_receive(self: Arc<Self>, rt: &Handle, deliver: Deliver) -> JoinHandle<()> {
+        rt.spawn(async move {
+            let bus = &*self;
+            deliver.run(|| bus.recv_async()).await;
+        })
     }
 }
 
@@ -269,6 +390,21 @@ pub fn to_socketcan<F: embedded_can::Frame>(frame: &F) -> Option<socketcan::CanF
     }
 }
 
+/// Any `embedded_can` frame as socketcan's frame of either kind: CAN FD (with the BRS / ESI
+/// bits of `fd_flags`) when it has more than 8 bytes or `fd_flags` marks it CAN FD
+/// (`CANFD_FDF`), else classic; `None` if it fits neither.
+pub fn to_socketcan_any<F: embedded_can::Frame>(frame: &F, fd_flags: u8) -> Option<CanAnyFrame> {
+    if frame.dlc() <= 8 && fd_flags & CANFD_FDF == 0 {
+        return to_socketcan(frame).map(CanAnyFrame::from);
+    }
+    socketcan::CanFdFrame::with_flags(
+        frame.id(),
+        frame.data(),
+        socketcan::id::FdFlags::from_bits_truncate(fd_flags & !CANFD_FDF),
+    )
+    .map(CanAnyFrame::Fd)
+}
+
 /// socketcan's classic frame as any `embedded_can` frame; `None` for error frames (see
 /// [`Received::Error`]) or a frame `F` cannot hold.
 pub fn from_socketcan<F: embedded_can::Frame>(frame: &socketcan::CanFrame) -> Option<F> {
@@ -276,6 +412,30 @@ pub fn from_socketcan<F: embedded_can::Frame>(frame: &socketcan::CanFrame) -> Op
         socketcan::CanFrame::Data(d) => F::new(d.id(), d.data()),
         socketcan::CanFrame::Remote(r) => F::new_remote(r.id(), r.dlc()),
         socketcan::CanFrame::Error(_) => None,
+    }
+}
+
+/// socketcan's frame of either kind as any `embedded_can` frame; `None` for error frames or
+/// a frame `F` cannot hold (a CAN FD frame, for most `F`).
+pub fn from_socketcan_any<F: embedded_can::Frame>(frame: &CanAnyFrame) -> Option<F> {
+    match frame {
+        CanAnyFrame::Normal(d) => F::new(d.id(), d.data()),
+        CanAnyFrame::Remote(r) => F::new_remote(r.id(), r.dlc()),
+        CanAnyFrame::Fd(f) => F::new(f.id(), f.data()),
+        CanAnyFrame::Error(_) => None,
+    }
+}
+
+/// socketcan's frame of either kind as our [`CanFrame`]: a CAN FD frame keeps its length and
+/// its BRS / ESI flags; `None` for error frames.
+pub fn frame_of(frame: &CanAnyFrame) -> Option<CanFrame> {
+    match frame {
+        CanAnyFrame::Fd(f) => {
+            let id = f.id();
+            let extended = matches!(id, embedded_can::Id::Extended(_));
+            CanFrame::new_fd(raw_id(id), extended, f.data(), f.flags().bits() & 0x0F)
+        }
+        other => from_socketcan_any(other),
     }
 }
 

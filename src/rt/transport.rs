@@ -4,18 +4,30 @@
 
 use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::SystemTime;
 
+use tokio::runtime::Handle;
+use tokio::task::JoinHandle;
+
+use super::rx::Deliver;
 use crate::can::CanFrame;
 
-/// Frames in and out. `recv` blocks for at most its poll interval and returns `Ok(None)`
-/// when nothing came; both take `&self`, so one thread may block in `recv` while another
-/// sends.
+/// Frames in and out. The receive path runs as a task on the I/O runtime
+/// ([`spawn_receive`](Transport::spawn_receive)); `send` never blocks and runs on the
+/// caller's thread (the cycle thread: no async code there, one system call per frame).
+/// `recv` is the blocking receive for tools and tests: at most its poll interval, `Ok(None)`
+/// when nothing came. All take `&self`, so the receive task and a sender share one transport.
 pub trait Transport: Send + Sync {
-    /// The next frame or error frame, or `Ok(None)` after the poll interval.
+    /// The next frame or error frame, or `Ok(None)` after the poll interval. Not on a task of
+    /// the I/O runtime (it waits on that runtime).
     fn recv(&self) -> Result<Option<Received<CanFrame>>, TransportError>;
-    /// Send one frame; a full transmit queue is [`TransportError::QueueFull`].
+    /// Send one frame without blocking; a full transmit queue is
+    /// [`TransportError::QueueFull`].
     fn send(&self, frame: &CanFrame) -> Result<(), TransportError>;
+    /// Start the receive task on the I/O runtime `rt`: every receive goes to `deliver`
+    /// ([`Deliver::run`]) until nobody takes frames or the task is aborted.
+    fn spawn_receive(self: Arc<Self>, rt: &Handle, deliver: Deliver) -> JoinHandle<()>;
     /// What was received, sent and refused so far.
     fn counters(&self) -> BusCountersSnapshot;
 }
@@ -130,8 +142,10 @@ pub enum TransportError {
     QueueFull { iface: String },
     #[error("CAN interface {iface}: send failed: {source}")]
     Send { iface: String, source: io::Error },
-    #[error(
-        "CAN interface {iface}: frame with ID {id:#x} cannot be sent (not a classic CAN frame)"
-    )]
-    Unrepresentable { iface: String, id: u32 },
+    #[error("CAN interface {iface}: frame with ID {id:#x} cannot be sent: {why}")]
+    Unrepresentable {
+        iface: String,
+        id: u32,
+        why: &'static str,
+    },
 }
