@@ -189,8 +189,41 @@ pub fn load_network(
     map: Option<&Path>,
     wheel_radius_m: f64,
 ) -> Result<(Network, SignalMap), NetworkError> {
+    load_network_by(dbc, map, wheel_radius_m, &mut load_dbc)
+}
+
+/// [`load_network`] with every DBC loaded leniently (`tvgw decode`): a message a DBC cannot
+/// compile is skipped and named in the warnings, on each bus as on one. A map that binds a
+/// skipped message is still an error.
+pub fn load_network_lenient(
+    dbc: Option<&Path>,
+    map: Option<&Path>,
+    wheel_radius_m: f64,
+) -> Result<(Network, SignalMap, Vec<DbcWarning>), NetworkError> {
+    let mut warnings = Vec::new();
+    let mut lenient = |path: Option<&Path>| match path {
+        Some(p) => load_dbc_lenient(p).map(|(net, w)| {
+            warnings.extend(w);
+            net
+        }),
+        None => Ok(Network::embedded()),
+    };
+    let (net, map) = load_network_by(dbc, map, wheel_radius_m, &mut lenient)?;
+    Ok((net, map, warnings))
+}
+
+/// What loads one DBC (`None`: the embedded one).
+type DbcLoader<'a> = dyn FnMut(Option<&Path>) -> Result<Network, DbcError> + 'a;
+
+/// [`load_network`], each DBC through `load`.
+fn load_network_by(
+    dbc: Option<&Path>,
+    map: Option<&Path>,
+    wheel_radius_m: f64,
+    load: &mut DbcLoader<'_>,
+) -> Result<(Network, SignalMap), NetworkError> {
     let Some(map_path) = map else {
-        let net = load_dbc(dbc)?;
+        let net = load(dbc)?;
         let map = SignalMap::embedded(&net)?;
         return Ok((net, map));
     };
@@ -201,11 +234,11 @@ pub fn load_network(
     })?;
     let buses = map_buses::declared(&text, &file)?;
     let mut net = if buses.is_empty() {
-        load_dbc(dbc)?
+        load(dbc)?
     } else if dbc.is_some() && buses.iter().all(|b| b.dbc.is_some()) {
         return Err(NetworkError::DbcUnused { file });
     } else {
-        load_buses(&buses, map_path, dbc)?
+        load_buses(&buses, map_path, dbc, load)?
     };
     let map = SignalMap::parse_for_vehicle(&text, &file, &net, wheel_radius_m)?;
     for (k, decl) in buses.iter().enumerate() {
@@ -226,13 +259,14 @@ fn load_buses(
     buses: &[BusDecl],
     map_path: &Path,
     dbc: Option<&Path>,
+    load: &mut DbcLoader<'_>,
 ) -> Result<Network, NetworkError> {
     let dir = map_path.parent().unwrap_or(Path::new(""));
     let mut parts = Vec::with_capacity(buses.len());
     for b in buses {
         let part = match &b.dbc {
-            Some(d) => load_dbc(Some(&dir.join(d)))?,
-            None => load_dbc(dbc)?,
+            Some(d) => load(Some(&dir.join(d)))?,
+            None => load(dbc)?,
         };
         let mut info = BusInfo::new(&b.name, &part.source, b.access.unwrap_or_default());
         info.iface = b.iface.clone();

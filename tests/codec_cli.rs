@@ -334,3 +334,45 @@ fn decode_checks_each_message_with_the_scheme_the_map_declares() {
     let without = e2e(&["decode", "--dbc", dbc]);
     assert!(without.iter().all(Value::is_null), "{without:?}");
 }
+
+#[test]
+fn decode_over_several_buses_skips_a_bad_message_with_a_warning_naming_it() {
+    // The production-style two-bus network with a message of overlapping signals added to the
+    // chassis DBC: `run` refuses the network, `decode` skips that message, says so, and decodes
+    // the rest on each bus.
+    let d = tempfile::tempdir().unwrap();
+    let oem = std::path::Path::new("dbc/examples/oem");
+    for f in ["map.toml", "chassis.dbc", "powertrain.dbc"] {
+        std::fs::copy(oem.join(f), d.path().join(f)).unwrap();
+    }
+    let chassis = d.path().join("chassis.dbc");
+    let mut text = std::fs::read_to_string(&chassis).unwrap();
+    text.push_str(
+        "\nBO_ 1000 BROKEN_MSG: 8 ESC\n SG_ A : 0|8@1+ (1,0) [0|255] \"\" TVGW\n SG_ B : 4|8@1+ (1,0) [0|255] \"\" TVGW\n",
+    );
+    std::fs::write(&chassis, text).unwrap();
+    let map = d.path().join("map.toml");
+    assert!(tvgw::config::load_network(None, Some(&map), 0.35).is_err());
+    let (net, _, warnings) = tvgw::config::load_network_lenient(None, Some(&map), 0.35).unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    let tq = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
+    let input = format!(
+        "(1.000000) can0 3E8#0102030405060708\n(1.001000) can1 {:03X}#0000000000000000\n",
+        tq.id
+    );
+    let out = tvgw_with_stdin(&["decode", "--map", map.to_str().unwrap()], &input);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("warning") && err.contains("BROKEN_MSG") && err.contains("skipped"),
+        "{err}"
+    );
+    assert!(err.contains("chassis.dbc"), "names the file: {err}");
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert!(lines[0]["name"].is_null(), "the skipped message is unknown");
+    assert_eq!(lines[1]["name"], "MOTOR_TORQUE_REQ_FL");
+}

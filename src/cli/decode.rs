@@ -10,7 +10,7 @@
 //! true`, CAN FD frames `"fd": true` and their `"fd_flags"` (BRS 1, ESI 2, FDF 4); a frame too
 //! short for its message gets `"decode_error"`. The DBC is loaded leniently: a message it
 //! cannot compile is skipped with a warning naming it on stderr. A map with `[buses]` brings
-//! its own DBCs (loaded strictly, as `tvgw run` does): each line's interface names its bus
+//! its own DBCs (each loaded as leniently): each line's interface names its bus
 //! (the map's `iface`, or `--bus NAME=IFACE`), the message is looked up on that bus, and the
 //! object carries `"bus"`; a line of another interface decodes as an unknown frame. Malformed lines go to
 //! stderr with their line number and are skipped; the exit status is then 1.
@@ -66,7 +66,11 @@ fn network(args: &Args) -> anyhow::Result<(Network, Option<SignalMap>, Vec<Strin
         let text =
             std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
         if !map_buses::declared(&text, &p.display().to_string())?.is_empty() {
-            let (net, map) = tvgw::config::load_network(args.dbc.as_deref(), Some(p), radius)?;
+            let (net, map, warnings) =
+                tvgw::config::load_network_lenient(args.dbc.as_deref(), Some(p), radius)?;
+            for w in &warnings {
+                eprintln!("tvgw decode: warning: {w}");
+            }
             let ifaces = tvgw::config::bus_ifaces(&net, None, &args.buses)?;
             return Ok((net, Some(map), ifaces));
         }
