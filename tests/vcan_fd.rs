@@ -17,7 +17,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use tvgw::can::candump::Record;
-use tvgw::can::{status, Network};
+use tvgw::can::status;
 use vcan_support::timing::{self, DaemonTiming};
 use vcan_support::{candump, read_log, tvgw, Proc};
 
@@ -208,7 +208,7 @@ fn fd_input_and_output_in_a_closed_loop() {
     .unwrap();
     assert_eq!(summary["counters"]["tx_errors"], 0, "{summary}");
     let daemon = DaemonTiming::from_summary(&summary);
-    let own = timing::own_streams(&Network::embedded(), &log);
+    let own = timing::own_streams(&net, &log);
     timing::print(test, &daemon, timing::worst(&own));
     daemon.assert_limits(test);
     timing::assert_streams(test, &own);

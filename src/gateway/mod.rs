@@ -43,6 +43,7 @@ mod own_frames;
 mod rx;
 mod trigger;
 mod tx;
+pub(crate) use tx::data_frame;
 
 pub use counters::{Counters, MessageCounters};
 pub use own_frames::{OwnFrame, OwnFrames};

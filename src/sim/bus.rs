@@ -16,9 +16,10 @@
 
 use super::sensors::Readings;
 use crate::can::e2e::Scheme;
+use crate::can::frame::CANFD_MAX_LEN;
 use crate::can::map::{Input, Output, SignalMap};
 use crate::can::{Bus, CanFrame, Network};
-use crate::gateway::OwnFrames;
+use crate::gateway::{data_frame, OwnFrames};
 
 /// A frame and the bus it is on.
 pub type BusFrame = (Bus, CanFrame);
@@ -255,8 +256,9 @@ impl SensorBus {
             for &(sig, v) in &slot.qualifiers {
                 values[sig] = v;
             }
-            let mut data = [0u8; 8];
-            let Ok(report) = msg.encode(values, &mut data) else {
+            // Up to 64 bytes: a CAN FD message of the DBC goes out as a CAN FD frame.
+            let mut data = [0u8; CANFD_MAX_LEN];
+            let Ok(report) = msg.encode(values, &mut data[..msg.len]) else {
                 continue;
             };
             self.counters.clamped += report.clamped as u64;
@@ -264,7 +266,7 @@ impl SensorBus {
                 continue;
             }
             slot.counter = slot.e2e.next_counter(slot.counter);
-            if let Some(f) = CanFrame::new(msg.id, msg.extended, &data[..msg.len]) {
+            if let Some(f) = data_frame(msg, &data) {
                 out.push((msg.bus, f));
                 self.counters.sent += 1;
             }

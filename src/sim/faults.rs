@@ -34,6 +34,7 @@ use std::str::FromStr;
 
 use super::bus::BusFrame;
 use crate::can::e2e::Scheme;
+use crate::can::frame::{is_fd_len, CANFD_MAX_LEN};
 use crate::can::map::SignalMap;
 use crate::can::{Bus, CanFrame, Message, Network};
 
@@ -357,9 +358,10 @@ impl FaultInjector {
             return Some(*frame);
         };
         let msg = &net.messages[m];
-        let mut data = [0u8; 8];
-        let len = frame.data().len().min(8);
-        data[..len].copy_from_slice(&frame.data()[..len]);
+        // Up to 64 bytes: faults on a CAN FD message keep it a CAN FD frame.
+        let mut data = [0u8; CANFD_MAX_LEN];
+        let len = frame.data().len();
+        data[..len].copy_from_slice(frame.data());
         let mut len_out = len;
         let mut changed = false;
         let mut reprotect = None::<u8>;
@@ -388,7 +390,11 @@ impl FaultInjector {
                     }
                 }
                 FaultKind::WrongLength(_) if targets => {
-                    len_out = len.saturating_sub(1);
+                    // One byte short; a CAN FD frame the next shorter CAN FD length.
+                    len_out = (0..len)
+                        .rev()
+                        .find(|&l| !frame.is_fd() || is_fd_len(l))
+                        .unwrap_or(0);
                     changed = true;
                 }
                 FaultKind::SetValue { value, .. } if targets => {
@@ -424,7 +430,16 @@ impl FaultInjector {
         if changed {
             self.altered += 1;
         }
-        CanFrame::new(frame.raw_id(), frame.is_extended(), &data[..len_out])
+        if frame.is_fd() {
+            CanFrame::new_fd(
+                frame.raw_id(),
+                frame.is_extended(),
+                &data[..len_out],
+                frame.fd_flags(),
+            )
+        } else {
+            CanFrame::new(frame.raw_id(), frame.is_extended(), &data[..len_out])
+        }
     }
 
     /// E2E protection again with counter `c` after a value was changed; whether it was
@@ -529,14 +544,20 @@ fn corrupt_checksum(scheme: Option<&Scheme>, msg: &Message, data: &mut [u8]) -> 
 
 /// Decode `data`, replace signal `s` by `f(value)`, encode back (counter and CRC are
 /// rewritten by the caller).
-fn set_signal(msg: &crate::can::Message, data: &mut [u8; 8], s: usize, f: impl Fn(f64) -> f64) {
+fn set_signal(
+    msg: &crate::can::Message,
+    data: &mut [u8; CANFD_MAX_LEN],
+    s: usize,
+    f: impl Fn(f64) -> f64,
+) {
     let mut values = vec![0.0; msg.signals.len()];
-    if msg.decode(&data[..], &mut values).is_err() {
+    let n = msg.len.min(CANFD_MAX_LEN);
+    if msg.decode(&data[..n], &mut values).is_err() {
         return;
     }
     values[s] = f(values[s]);
     let mut out = *data;
-    if msg.encode(&values, &mut out).is_ok() {
+    if msg.encode(&values, &mut out[..n]).is_ok() {
         *data = out;
     }
 }
