@@ -390,11 +390,7 @@ impl FaultInjector {
                     }
                 }
                 FaultKind::WrongLength(_) if targets => {
-                    // One byte short; a CAN FD frame the next shorter CAN FD length.
-                    len_out = (0..len)
-                        .rev()
-                        .find(|&l| !frame.is_fd() || is_fd_len(l))
-                        .unwrap_or(0);
+                    len_out = shorter(frame);
                     changed = true;
                 }
                 FaultKind::SetValue { value, .. } if targets => {
@@ -430,16 +426,7 @@ impl FaultInjector {
         if changed {
             self.altered += 1;
         }
-        if frame.is_fd() {
-            CanFrame::new_fd(
-                frame.raw_id(),
-                frame.is_extended(),
-                &data[..len_out],
-                frame.fd_flags(),
-            )
-        } else {
-            CanFrame::new(frame.raw_id(), frame.is_extended(), &data[..len_out])
-        }
+        with_data(frame, &data[..len_out])
     }
 
     /// E2E protection again with counter `c` after a value was changed; whether it was
@@ -540,6 +527,26 @@ fn corrupt_checksum(scheme: Option<&Scheme>, msg: &Message, data: &mut [u8]) -> 
     let v = cs.fields.read(msg, data);
     cs.fields.write(msg, data, v ^ mask as u16);
     true
+}
+
+/// The length of a wrong-length fault on `frame`: one byte short, or for a CAN FD frame the
+/// next shorter CAN FD length.
+fn shorter(frame: &CanFrame) -> usize {
+    let len = frame.data().len();
+    (0..len)
+        .rev()
+        .find(|&l| !frame.is_fd() || is_fd_len(l))
+        .unwrap_or(0)
+}
+
+/// `frame` with `data` in place of its payload, CAN FD (with its flags) if it was.
+fn with_data(frame: &CanFrame, data: &[u8]) -> Option<CanFrame> {
+    let (id, ext) = (frame.raw_id(), frame.is_extended());
+    if frame.is_fd() {
+        CanFrame::new_fd(id, ext, data, frame.fd_flags())
+    } else {
+        CanFrame::new(id, ext, data)
+    }
 }
 
 /// Decode `data`, replace signal `s` by `f(value)`, encode back (counter and CRC are
