@@ -137,10 +137,12 @@ pub fn run_buses(
     } else {
         (None, None)
     };
+    let cycle_done = Arc::new(AtomicBool::new(false));
     let watchdog = io::spawn(watch(
         heartbeat.clone(),
         opts.systemd.clone(),
         opts.stop.clone(),
+        cycle_done.clone(),
     ))?;
     let cx = CycleCtx {
         gateway,
@@ -160,7 +162,8 @@ pub fn run_buses(
     let result = cycle
         .join()
         .map_err(|_| std::io::Error::other("the cycle thread panicked"))?;
-    watchdog.abort();
+    // One last look (a stop that completed within one look still tells STOPPING), then done.
+    cycle_done.store(true, Ordering::Relaxed);
     io::join(watchdog)?;
     if let Some(p) = printer {
         // The cycle thread's sender is gone with it: the task prints what is left and ends.
@@ -193,9 +196,15 @@ async fn print_stats(mut lines: tokio::sync::mpsc::Receiver<StatsSummary>) {
     }
 }
 
-/// Until aborted (when the cycle thread has ended): READY after the first cycle, watchdog
-/// pings while cycles complete, STOPPING once a stop is requested. Looks every 20 ms.
-async fn watch(heartbeat: Arc<AtomicU64>, sd: Systemd, stop: Arc<AtomicBool>) {
+/// Until the cycle thread has ended (`done`, then one last look): READY after the first
+/// cycle, watchdog pings while cycles complete, STOPPING once a stop is requested. Looks
+/// every 20 ms.
+async fn watch(
+    heartbeat: Arc<AtomicU64>,
+    sd: Systemd,
+    stop: Arc<AtomicBool>,
+    done: Arc<AtomicBool>,
+) {
     let ping_every = sd.ping_interval();
     let mut ready = false;
     let mut stopping_told = false;
@@ -205,6 +214,7 @@ async fn watch(heartbeat: Arc<AtomicU64>, sd: Systemd, stop: Arc<AtomicBool>) {
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tick.tick().await;
+        let last_look = done.load(Ordering::Relaxed);
         let beat = heartbeat.load(Ordering::Relaxed);
         if !ready && beat > 0 {
             sd.ready("cycling");
@@ -220,6 +230,9 @@ async fn watch(heartbeat: Arc<AtomicU64>, sd: Systemd, stop: Arc<AtomicBool>) {
         if !stopping_told && stop.load(Ordering::Relaxed) {
             sd.stopping();
             stopping_told = true;
+        }
+        if last_look {
+            return;
         }
     }
 }
