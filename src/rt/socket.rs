@@ -493,6 +493,27 @@ mod tests {
     }
 
     #[test]
+    fn can_fd_frames_convert_both_ways_with_their_flags() {
+        use crate::can::frame::CANFD_BRS;
+        let ours = CanFrame::new_fd(0x1F0, false, &[7u8; 16], CANFD_BRS).unwrap();
+        let any = to_socketcan_any(&ours, ours.fd_flags() | CANFD_FDF).unwrap();
+        assert!(matches!(any, CanAnyFrame::Fd(_)), "{any:?}");
+        let back = frame_of(&any).unwrap();
+        assert!(back.is_fd() && back.data() == ours.data(), "{back:?}");
+        assert!(back.fd_flags() & CANFD_BRS != 0, "bit rate switch kept");
+        // An 8-byte CAN FD frame stays CAN FD; a classic one stays classic.
+        let fd8 = CanFrame::new_fd(0x10, false, &[1; 8], 0).unwrap();
+        let any8 = to_socketcan_any(&fd8, fd8.fd_flags() | CANFD_FDF);
+        assert!(matches!(any8, Some(CanAnyFrame::Fd(_))), "{any8:?}");
+        let classic = CanFrame::new(0x10, false, &[1, 2]).unwrap();
+        let anyc = to_socketcan_any(&classic, 0);
+        assert!(matches!(anyc, Some(CanAnyFrame::Normal(_))), "{anyc:?}");
+        assert_eq!(frame_of(&anyc.unwrap()), Some(classic));
+        // Through the generic path a frame type without CAN FD cannot hold 16 bytes.
+        assert!(from_socketcan_any::<socketcan::CanFrame>(&any).is_none());
+    }
+
+    #[test]
     fn ids_out_of_range_are_refused() {
         assert!(make_id(0x800, false).is_none());
         assert!(make_id(0x2000_0000, true).is_none());
