@@ -131,19 +131,7 @@ pub fn run_buses(
     gateway.set_trigger_mode(params.trigger);
     let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
-    let (stats, printer) = if opts.stats {
-        let (tx, rx) = tokio::sync::mpsc::channel(STATS_QUEUE);
-        (Some(tx), Some(io::spawn(print_stats(rx))?))
-    } else {
-        (None, None)
-    };
-    let cycle_done = Arc::new(AtomicBool::new(false));
-    let watchdog = io::spawn(watch(
-        heartbeat.clone(),
-        opts.systemd.clone(),
-        opts.stop.clone(),
-        cycle_done.clone(),
-    ))?;
+    let (tasks, stats) = Tasks::start(&opts, &heartbeat)?;
     let cx = CycleCtx {
         gateway,
         buses: buses.clone(),
@@ -162,13 +150,7 @@ pub fn run_buses(
     let result = cycle
         .join()
         .map_err(|_| std::io::Error::other("the cycle thread panicked"))?;
-    // One last look (a stop that completed within one look still tells STOPPING), then done.
-    cycle_done.store(true, Ordering::Relaxed);
-    io::join(watchdog)?;
-    if let Some(p) = printer {
-        // The cycle thread's sender is gone with it: the task prints what is left and ends.
-        io::join(p)?;
-    }
+    tasks.finish()?;
     let rx_queue_dropped = result.rx.stop()?;
     Ok(DaemonReport {
         stats: result.stats,
@@ -184,6 +166,54 @@ pub fn run_buses(
         shutdown_complete: result.shutdown_complete,
         rt_warnings: result.rt_warnings,
     })
+}
+
+/// The daemon's own tasks on the I/O runtime (the receive tasks are the [`RxLoop`]'s).
+struct Tasks {
+    watchdog: tokio::task::JoinHandle<()>,
+    cycle_done: Arc<AtomicBool>,
+    printer: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Tasks {
+    /// The systemd task, and the statistics printer when `opts` asks for `--stats` lines
+    /// (with the sender the cycle thread hands them to).
+    fn start(
+        opts: &DaemonOptions,
+        heartbeat: &Arc<AtomicU64>,
+    ) -> std::io::Result<(Tasks, Option<tokio::sync::mpsc::Sender<StatsSummary>>)> {
+        let (stats, printer) = if opts.stats {
+            let (tx, rx) = tokio::sync::mpsc::channel(STATS_QUEUE);
+            (Some(tx), Some(io::spawn(print_stats(rx))?))
+        } else {
+            (None, None)
+        };
+        let cycle_done = Arc::new(AtomicBool::new(false));
+        let watchdog = io::spawn(watch(
+            heartbeat.clone(),
+            opts.systemd.clone(),
+            opts.stop.clone(),
+            cycle_done.clone(),
+        ))?;
+        let tasks = Tasks {
+            watchdog,
+            cycle_done,
+            printer,
+        };
+        Ok((tasks, stats))
+    }
+
+    /// After the cycle thread has ended: the systemd task's last look (a stop that completed
+    /// between two looks still tells STOPPING), the statistics lines left (the cycle thread's
+    /// sender is gone with it, so the printer ends).
+    fn finish(self) -> std::io::Result<()> {
+        self.cycle_done.store(true, Ordering::Relaxed);
+        io::join(self.watchdog)?;
+        if let Some(p) = self.printer {
+            io::join(p)?;
+        }
+        Ok(())
+    }
 }
 
 /// Statistics lines waiting to be printed; the cycle thread drops a line rather than wait.
