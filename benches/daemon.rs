@@ -63,6 +63,7 @@ fn round(cfg: &Config, net: &Network, map: &SignalMap, duration_s: f64) -> Stats
             wait_s: 10.0,
             no_wait: false,
             stop: Arc::new(AtomicBool::new(false)),
+            log_frames: false,
         },
     )
     .expect("vehicle");

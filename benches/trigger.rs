@@ -228,6 +228,7 @@ fn daemon_round(
         wait_s: 10.0,
         no_wait: false,
         stop: Arc::new(AtomicBool::new(false)),
+        log_frames: false,
     };
     let run = realtime::run(vehicle, net, map, car, opts).expect("vehicle");
     stop.store(true, Ordering::Relaxed);

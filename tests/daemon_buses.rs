@@ -1,15 +1,19 @@
 //! The daemon and the real-time vehicle on two buses (`dbc/examples/oem/`: the read-only
 //! chassis bus and the powertrain bus), in one process, each bus an in-process loopback bus:
 //! one transport per bus on each side, as `tvgw run` and `tvgw sim-ecu` open one socket per
-//! bus. The gateway never transmits on the chassis bus, the lane change matches the offline
-//! run of the same network, and `tvgw replay` of the record (each frame under its bus's
-//! interface) reproduces every torque request.
+//! bus. The gateway never transmits on the chassis bus, each half of the loop is exact on the
+//! schedule the host's load made of the run (`loopback_support`: the vehicle's trace reruns
+//! offline bit for bit, the record holds each side's frames per bus in order), and `tvgw
+//! replay` of the record (each frame under its bus's interface) reproduces every torque
+//! request. The distance from the offline run on the fixed schedule is printed only.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+
+mod loopback_support;
 
 use tvgw::can::candump::Reader;
 use tvgw::can::map::SignalMap;
@@ -94,6 +98,7 @@ fn daemon_on_two_buses_never_sends_on_the_read_only_one_and_replays_exactly() {
             wait_s: 10.0,
             no_wait: false,
             stop: Arc::new(AtomicBool::new(false)),
+            log_frames: true,
         },
     )
     .unwrap();
@@ -139,11 +144,19 @@ fn daemon_on_two_buses_never_sends_on_the_read_only_one_and_replays_exactly() {
     let (b_off, b_rt) = (peak_beta_deg(&offline.rows), peak_beta_deg(&run.rows));
     eprintln!(
         "lane change {duration_s} s on two buses: peak |beta| offline {b_off:.3} deg, \
-         real time {b_rt:.3} deg; daemon {}",
+         real time {b_rt:.3} deg (not asserted: the schedule's); daemon {}",
         report.stats
     );
-    assert!(b_off > 0.3, "{b_off}");
-    assert!((b_off - b_rt).abs() < 0.5, "{b_off} vs {b_rt}");
+    assert!(
+        b_off > 0.3 && b_rt > 0.3,
+        "the lane change ran: {b_off} {b_rt}"
+    );
+    let names: Vec<&str> = ifaces.iter().map(String::as_str).collect();
+    let vehicle = lane_change(&cfg, &net, &map, duration_s);
+    let exact = loopback_support::check_exact(&run, vehicle, &net, &map, &rec_path, &names);
+    eprintln!("exact on this schedule: {exact:?}");
+    assert_eq!(exact.rows, offline.rows.len(), "the whole maneuver ran");
+    assert!(exact.inputs > 2000 && exact.taken > 700, "{exact:?}");
 
     let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
         .args([
@@ -165,6 +178,13 @@ fn daemon_on_two_buses_never_sends_on_the_read_only_one_and_replays_exactly() {
     assert!(
         replayed.lines().all(|l| l.contains(") can1 ")),
         "every replayed frame on the powertrain interface"
+    );
+    let replayed_path = dir.path().join("replayed.log");
+    let n = loopback_support::assert_replayed_bitwise(&net, &map, &rec_path, &replayed_path);
+    assert_eq!(
+        n as u64,
+        ecu[1].counters().tx_frames,
+        "every frame the daemon sent"
     );
 
     // decode with the map: each frame looked up on its interface's bus, E2E by its scheme.

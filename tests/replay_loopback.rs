@@ -2,14 +2,19 @@
 //! bus (no kernel CAN needed, so this runs on every host): the same threads, deadline loop,
 //! record and controlled stop as `tvgw run` + `tvgw sim-ecu`, only the transport differs.
 //!
-//! Checks: the real-time run agrees with the deterministic offline closed loop of the same
-//! scenario (peak |beta| within 0.5 deg, path within 0.3 m), and `tvgw replay` of the
-//! daemon's record reproduces every torque request the daemon sent.
+//! Checks what holds on any schedule the host's load makes of the run (`loopback_support`):
+//! the vehicle's trace is the offline vehicle's on the frames it took, the record holds every
+//! frame each side sent, in order, and `tvgw replay` of the daemon's record reproduces every
+//! torque request the daemon sent. How far the run lies from the offline closed loop on the
+//! fixed schedule is printed, not asserted: that depends on the host's load (on the fixed
+//! schedule, over vcan in the VM's virtual time, tests/vcan_loop.rs asserts it).
 
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+
+mod loopback_support;
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
@@ -37,7 +42,7 @@ fn step_steer_vehicle(cfg: &Config, net: &Network, map: &SignalMap, duration_s: 
 }
 
 #[test]
-fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
+fn real_time_loop_over_loopback_is_exact_on_any_schedule_and_replays() {
     let cfg = Config::embedded();
     let net = Network::embedded();
     let map = SignalMap::embedded(&net).unwrap();
@@ -81,6 +86,7 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
             wait_s: 10.0,
             no_wait: false,
             stop: Arc::new(AtomicBool::new(false)),
+            log_frames: true,
         },
     )
     .unwrap();
@@ -97,8 +103,19 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
         run.slipped, run.caught_up, run.lateness
     );
 
+    let exact = loopback_support::check_exact(
+        &run,
+        step_steer_vehicle(&cfg, &net, &map, duration_s),
+        &net,
+        &map,
+        &rec_path,
+        &["lo0"],
+    );
+    eprintln!("exact on this schedule: {exact:?}");
+    assert_eq!(exact.rows, offline.rows.len(), "the whole maneuver ran");
+    assert!(exact.inputs > 1500 && exact.taken > 1000, "{exact:?}");
+
     let n = offline.rows.len().min(run.rows.len());
-    assert!(n as f64 >= duration_s / 0.005, "{n} rows");
     let peak = |rows: &[tvgw::sim::trace::TraceRow]| {
         rows[..n]
             .iter()
@@ -114,11 +131,12 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
         .fold(0.0f64, f64::max);
     eprintln!(
         "step-steer {duration_s} s: peak |beta| offline {b_off:.3} deg, loopback real time \
-         {b_rt:.3} deg; worst path difference {worst_path:.3} m"
+         {b_rt:.3} deg; worst path difference {worst_path:.3} m (not asserted: the schedule's)"
     );
-    assert!(b_off > 0.3);
-    assert!((b_off - b_rt).abs() < 0.5, "{b_off} vs {b_rt}");
-    assert!(worst_path < 0.3, "path differs by {worst_path:.3} m");
+    assert!(
+        b_off > 0.3 && b_rt > 0.3,
+        "the step steer ran: {b_off} {b_rt}"
+    );
 
     // The record replays to exactly what the daemon sent.
     let out = Command::new(env!("CARGO_BIN_EXE_tvgw"))
@@ -137,4 +155,11 @@ fn real_time_loop_over_loopback_matches_offline_and_replays_exactly() {
     let err = String::from_utf8_lossy(&out.stderr);
     eprintln!("{err}");
     assert!(out.status.success(), "{err}");
+    let replayed = dir.path().join("replayed.log");
+    let n = loopback_support::assert_replayed_bitwise(&net, &map, &rec_path, &replayed);
+    assert_eq!(
+        n as u64,
+        5 * report.stats.cycles,
+        "four torque requests and the status a cycle"
+    );
 }

@@ -119,6 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         wait_s: args.wait_s,
         no_wait: args.no_wait,
         stop,
+        log_frames: false,
     };
     let res = realtime::run_buses(vehicle, &net, &map, buses, opts)?;
 

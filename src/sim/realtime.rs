@@ -12,14 +12,21 @@
 //! longer stall of this process (a loaded or emulated machine) the simulated time slips behind
 //! the wall clock instead of jumping, so the gateway never sees the vehicle leap, and the slip
 //! is reported. The trace has one row per 5 ms, as `simulate`'s.
+//!
+//! With [`VehicleOptions::log_frames`] the run keeps every frame it took from the bus (with
+//! the plant step it was taken before) and every frame it sent: [`rerun`] then drives the
+//! same vehicle offline through the same frames at the same steps and gives the same trace
+//! bit for bit, whatever the schedule the machine's load made of the real-time run. With the
+//! daemon's `--record` (which `tvgw replay` reproduces bit for bit) that pins down both halves
+//! of a real-time closed loop on any host.
 
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::can::map::SignalMap;
-use crate::can::Network;
-use crate::gateway::OwnFrames;
+use crate::can::{CanFrame, Network};
+use crate::gateway::{Bus, OwnFrames};
 use crate::rt::{DeadlineTimer, Histogram, Percentiles, RxLoop, Timebase, Transport, Wakeup};
 
 use super::bus::{BusCounters, BusFrame};
@@ -42,6 +49,37 @@ pub struct VehicleOptions {
     pub no_wait: bool,
     /// Set to end the run early.
     pub stop: Arc<AtomicBool>,
+    /// Keep every frame taken and sent ([`VehicleRun::frames`], for [`rerun`]).
+    pub log_frames: bool,
+}
+
+/// A frame the vehicle took from the bus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Taken {
+    /// The plant step it was taken before (0 while waiting for the gateway).
+    pub step: u64,
+    /// The maneuver ran (before it, only the gateway's status is kept).
+    pub running: bool,
+    pub bus: Bus,
+    pub frame: CanFrame,
+}
+
+/// Every frame of a run, in order ([`VehicleOptions::log_frames`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameLog {
+    /// Taken from the bus, in receive order.
+    pub taken: Vec<Taken>,
+    /// Sent, in send order (with the frames that failed to send).
+    pub sent: Vec<BusFrame>,
+    /// Plant steps run.
+    pub steps: u64,
+}
+
+/// What [`rerun`] gives: the trace and the frames the vehicle sent.
+#[derive(Clone, Debug)]
+pub struct Rerun {
+    pub rows: Vec<TraceRow>,
+    pub sent: Vec<BusFrame>,
 }
 
 /// A finished real-time run.
@@ -72,6 +110,8 @@ pub struct VehicleRun {
     pub step_s: f64,
     /// The vehicle's fault injector with its counters, when it had one.
     pub faults: Option<FaultInjector>,
+    /// Every frame taken and sent, when [`VehicleOptions::log_frames`] asked for it.
+    pub frames: Option<FrameLog>,
 }
 
 /// The plant loop's running state.
@@ -90,6 +130,7 @@ struct Loop {
     caught_up: u64,
     slipped: u64,
     send_errors: u64,
+    log: Option<FrameLog>,
 }
 
 /// Run `vehicle` in real time on `bus` (a network of one bus) until its scenario ends (or
@@ -126,24 +167,8 @@ pub fn run_buses(
         Timebase::start(),
         RX_QUEUE_FRAMES,
     )?;
-    let step_s = vehicle.step_s();
-    let total_steps = (vehicle.scenario().duration_s / step_s).round() as u64;
-    let per_row = ((CYCLE_S / step_s).round() as u64).max(1);
-    let mut lp = Loop {
-        vehicle,
-        own: OwnFrames::new(net, map),
-        buses,
-        status: None,
-        per_row,
-        total_steps,
-        n: 0,
-        rows: Vec::with_capacity((total_steps / per_row + 2) as usize),
-        out: Vec::with_capacity(32),
-        lateness: Histogram::new(),
-        caught_up: 0,
-        slipped: 0,
-        send_errors: 0,
-    };
+    let mut lp = Loop::new(vehicle, net, map, buses, opts.log_frames);
+    let step_s = lp.vehicle.step_s();
     let mut timer = DeadlineTimer::new((step_s * 1e9).round() as u64);
     let start_ns = timer.next_deadline_ns();
     let mut started_after_s: Option<f64> = opts.no_wait.then_some(0.0);
@@ -181,24 +206,89 @@ pub fn run_buses(
         lateness: Percentiles::from(&lp.lateness),
         step_s,
         faults: v.faults().cloned(),
+        frames: lp.log.map(|mut log| {
+            log.steps = lp.n;
+            log
+        }),
         rows: lp.rows,
     })
 }
 
+/// `vehicle` driven offline through the frames of a logged real-time run of it, each taken
+/// before the plant step it was taken before then: the trace and the frames sent are those
+/// of the real-time run, bit for bit, however its steps fell on the wall clock.
+pub fn rerun(vehicle: SimVehicle, net: &Network, map: &SignalMap, log: &FrameLog) -> Rerun {
+    let mut lp = Loop::new(vehicle, net, map, Vec::new(), false);
+    let mut sent = Vec::with_capacity(log.sent.len());
+    let mut taken = log.taken.iter().peekable();
+    while lp.n < log.steps {
+        while let Some(t) = taken.next_if(|t| t.step <= lp.n) {
+            lp.take(t.bus, &t.frame, t.running);
+        }
+        lp.step(false);
+        sent.extend_from_slice(&lp.out);
+    }
+    Rerun {
+        rows: lp.rows,
+        sent,
+    }
+}
+
 impl Loop {
-    /// Every frame received so far: the gateway's status is kept, the rest goes to the
-    /// motors once the maneuver runs.
+    fn new(
+        vehicle: SimVehicle,
+        net: &Network,
+        map: &SignalMap,
+        buses: Vec<Arc<dyn Transport>>,
+        log_frames: bool,
+    ) -> Loop {
+        let step_s = vehicle.step_s();
+        let total_steps = (vehicle.scenario().duration_s / step_s).round() as u64;
+        let per_row = ((CYCLE_S / step_s).round() as u64).max(1);
+        Loop {
+            vehicle,
+            own: OwnFrames::new(net, map),
+            buses,
+            status: None,
+            per_row,
+            total_steps,
+            n: 0,
+            rows: Vec::with_capacity((total_steps / per_row + 2) as usize),
+            out: Vec::with_capacity(32),
+            lateness: Histogram::new(),
+            caught_up: 0,
+            slipped: 0,
+            send_errors: 0,
+            log: log_frames.then(FrameLog::default),
+        }
+    }
+
+    /// Every frame received so far.
     fn receive(&mut self, rx: &RxLoop, running: bool) {
         while let Some(item) = rx.try_next() {
-            let status = self
-                .own
-                .decode(item.bus, &item.frame)
-                .and_then(|f| GatewayStatus::from_frame(&f));
-            if let Some(s) = status {
-                self.status = Some(s);
-            } else if running {
-                self.vehicle.on_frame(item.bus, &item.frame);
-            }
+            self.take(item.bus, &item.frame, running);
+        }
+    }
+
+    /// One frame from the bus: the gateway's status is kept, the rest goes to the motors once
+    /// the maneuver runs.
+    fn take(&mut self, bus: Bus, frame: &CanFrame, running: bool) {
+        if let Some(log) = &mut self.log {
+            log.taken.push(Taken {
+                step: self.n,
+                running,
+                bus,
+                frame: *frame,
+            });
+        }
+        let status = self
+            .own
+            .decode(bus, frame)
+            .and_then(|f| GatewayStatus::from_frame(&f));
+        if let Some(s) = status {
+            self.status = Some(s);
+        } else if running {
+            self.vehicle.on_frame(bus, frame);
         }
     }
 
@@ -212,14 +302,33 @@ impl Loop {
             if self.n > self.total_steps {
                 break;
             }
-            self.step();
+            self.step(true);
         }
     }
 
-    /// One plant step: the frames due now onto the bus, a trace row every 5 ms.
-    fn step(&mut self) {
+    /// One plant step: the frames due now into `out` (and onto the bus with `send`), a trace
+    /// row every 5 ms.
+    fn step(&mut self, send: bool) {
         self.out.clear();
         self.vehicle.emit(&mut self.out);
+        if send {
+            self.send();
+        }
+        if self.n % self.per_row == 0 {
+            let said = self.status.unwrap_or(GatewayStatus::UNKNOWN);
+            self.rows.push(self.vehicle.trace_row(&said));
+        }
+        if self.n < self.total_steps {
+            self.vehicle.advance();
+        }
+        self.n += 1;
+    }
+
+    /// The step's frames onto their buses.
+    fn send(&mut self) {
+        if let Some(log) = &mut self.log {
+            log.sent.extend_from_slice(&self.out);
+        }
         for (bus, f) in &self.out {
             let sent = match self.buses.get(bus.index()) {
                 Some(t) => t.send(f).map_err(|e| e.to_string()),
@@ -232,13 +341,5 @@ impl Loop {
                 }
             }
         }
-        if self.n % self.per_row == 0 {
-            let said = self.status.unwrap_or(GatewayStatus::UNKNOWN);
-            self.rows.push(self.vehicle.trace_row(&said));
-        }
-        if self.n < self.total_steps {
-            self.vehicle.advance();
-        }
-        self.n += 1;
     }
 }
