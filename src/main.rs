@@ -17,7 +17,7 @@ enum Command {
     /// The gateway daemon: SocketCAN in, one control cycle every 5 ms, torque requests out.
     Run(cli::run::Args),
     /// The simulated vehicle ECU: a nonlinear vehicle in real time on a CAN interface.
-    SimEcu(cli::sim_ecu::Args),
+    SimEcu(Box<cli::sim_ecu::Args>),
     /// The same vehicle and controller in one process, as fast as the CPU allows.
     Simulate(cli::simulate::Args),
     /// Decode a candump log (`candump -L` format) into one JSON object per frame.
@@ -54,7 +54,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => cli::run::run(a),
-        Command::SimEcu(a) => cli::sim_ecu::run(a),
+        Command::SimEcu(a) => cli::sim_ecu::run(*a),
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Decode(a) => cli::decode::run(a),
         Command::Dbc(a) => cli::dbc::run(a),

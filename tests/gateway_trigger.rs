@@ -10,6 +10,7 @@ use tvgw::control::Mode;
 use tvgw::gateway::{Bus, Gateway, Trigger, TriggerMode, TxFrames};
 use tvgw::safety::State;
 use tvgw::sim::closed_loop::{self, SimVehicle};
+use tvgw::sim::faults::{FaultInjector, FaultSpec};
 use tvgw::sim::scenario::{Scenario, ScenarioName, ScenarioOptions};
 
 const P_US: u64 = 5000;
@@ -175,4 +176,38 @@ fn the_offline_loop_runs_the_configured_trigger_and_the_lane_change_still_passes
     );
     let lanes = |r: &closed_loop::RunResult| r.summary.lanes.unwrap().in_lanes();
     assert_eq!(lanes(&data), lanes(&deadline));
+}
+
+#[test]
+fn offline_the_fallback_deadline_runs_at_its_own_time_as_in_the_daemon() {
+    let cfg = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let run = |faults: &[&str]| {
+        let s = Scenario::build(
+            ScenarioName::Dlc,
+            &cfg.vehicle,
+            ScenarioOptions {
+                duration_s: Some(2.0),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let specs: Vec<FaultSpec> = faults.iter().map(|f| f.parse().unwrap()).collect();
+        let injector = FaultInjector::new(&specs, &net).unwrap().with_map(&map);
+        let v = SimVehicle::new(&cfg.vehicle, &cfg.plant, s, &net, &map)
+            .unwrap()
+            .with_faults(injector);
+        let mut gw = Gateway::new(&cfg.core(), net.clone(), map.clone(), Mode::MpcCoupled).unwrap();
+        gw.set_trigger_mode(TriggerMode::Data);
+        closed_loop::run(v, &mut gw)
+    };
+    // Every sensor on time: one data cycle per period once locked on.
+    let nominal = run(&[]);
+    assert_eq!(nominal.max_cycle_gap_us, P_US, "{:?}", nominal.cycles);
+    // The IMU quiet from 1 s: the deadline 1.25 periods after the last data cycle runs the
+    // next cycle, at 6.25 ms and not at the 7 ms plant step after it, then the fixed period.
+    let quiet = run(&["stop@1"]);
+    assert_eq!(quiet.max_cycle_gap_us, P_US + P_US / 4);
+    assert!(quiet.cycles.1 < nominal.cycles.1, "{:?}", quiet.cycles);
 }

@@ -8,6 +8,8 @@ use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::control::{Mode, Preset};
 use tvgw::gateway::TriggerMode;
+use tvgw::sim::bus::DEFAULT_STAGGER_S;
+use tvgw::sim::closed_loop::SimVehicle;
 use tvgw::sim::scenario::ScenarioName;
 use tvgw::sim::standard::Direction;
 
@@ -80,6 +82,36 @@ impl From<ModeArg> for Mode {
             ModeArg::Mpc => Mode::Mpc,
             ModeArg::MpcCoupled => Mode::MpcCoupled,
         }
+    }
+}
+
+/// `--sensor-delay-ms`, `--sensor-stagger-ms`: the simulated sensors' phase against the
+/// gateway's cycles (`SimVehicle::with_sensor_phase`), the same for `simulate` and `sim-ecu`.
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct SensorPhaseArgs {
+    /// [ms] start every input message's schedule this much later (the sensors' phase against
+    /// the gateway's cycles).
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    pub sensor_delay_ms: f64,
+    /// [ms] input message k (by identifier) starts k times this after the first, modulo its
+    /// cycle time: 1 puts wheel speeds, steering and IMU at 0, 1 and 2 ms of each period.
+    #[arg(long, default_value_t = 1000.0 * DEFAULT_STAGGER_S, value_name = "MS")]
+    pub sensor_stagger_ms: f64,
+}
+
+impl SensorPhaseArgs {
+    /// `vehicle` with this phase; a value out of range is refused, naming its option.
+    pub fn apply(&self, vehicle: SimVehicle) -> anyhow::Result<SimVehicle> {
+        for (name, v, max) in [
+            ("--sensor-delay-ms", self.sensor_delay_ms, 1000.0),
+            ("--sensor-stagger-ms", self.sensor_stagger_ms, 100.0),
+        ] {
+            anyhow::ensure!(
+                v.is_finite() && (0.0..=max).contains(&v),
+                "{name} must be a number of milliseconds from 0 to {max}, not {v}"
+            );
+        }
+        Ok(vehicle.with_sensor_phase(self.sensor_delay_ms * 1e-3, self.sensor_stagger_ms * 1e-3))
     }
 }
 

@@ -20,7 +20,7 @@ use tvgw::sim::realtime::{self, VehicleOptions, VehicleRun};
 use tvgw::sim::trace::write_trace;
 use tvgw::sim::SensorNoise;
 
-use super::args::{init_tracing, NetworkArgs, ScenarioArg};
+use super::args::{init_tracing, NetworkArgs, ScenarioArg, SensorPhaseArgs};
 
 /// Arguments of `tvgw sim-ecu`.
 #[derive(clap::Args, Debug)]
@@ -63,6 +63,9 @@ pub struct Args {
     /// motor-status-stop, motor-fault (see `tvgw::sim::faults`).
     #[arg(long = "fault", value_name = "KIND[:ARG]@T_S[+DUR_S]")]
     pub faults: Vec<FaultSpec>,
+    /// The sensors' phase.
+    #[command(flatten)]
+    pub phase: SensorPhaseArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -83,7 +86,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "--wait-s must be a number of seconds >= 0"
     );
     let name = scenario.name;
-    let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?
+    let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?;
+    let vehicle = args
+        .phase
+        .apply(vehicle)?
         .with_faults(FaultInjector::new(&args.faults, &net)?.with_map(&map));
 
     // One socket per bus: the gateway's frames there (torque requests, status) in; the input

@@ -20,7 +20,7 @@ use tvgw::sim::plot::{self, FigureFormat, PlotRun};
 use tvgw::sim::scenario::Scenario;
 use tvgw::sim::trace;
 
-use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg, TriggerArg};
+use super::args::{mode_of, ModeArg, PresetArg, ScenarioArg, SensorPhaseArgs, TriggerArg};
 
 /// Arguments of `tvgw simulate`.
 #[derive(clap::Args, Debug)]
@@ -75,6 +75,9 @@ pub struct Options {
     /// What runs the gateway's cycles (default: the configuration's `[gateway] trigger`).
     #[arg(long, value_enum)]
     pub trigger: Option<TriggerArg>,
+    /// The sensors' phase.
+    #[command(flatten)]
+    pub phase: SensorPhaseArgs,
 }
 
 /// `name.csv` -> `name-mpc.csv`.
@@ -95,6 +98,7 @@ struct Setup {
     net: Network,
     map: SignalMap,
     scenario: Scenario,
+    phase: SensorPhaseArgs,
 }
 
 fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
@@ -119,6 +123,7 @@ fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
         net,
         map,
         scenario,
+        phase: args.phase,
     })
 }
 
@@ -133,6 +138,7 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<(RunResult, Vec<EnvelopeRepo
         &s.net,
         &s.map,
     )?;
+    let vehicle = s.phase.apply(vehicle)?;
     let mut gw = Gateway::new(&p.core, s.net.clone(), s.map.clone(), mode)?;
     gw.set_trigger_mode(p.trigger);
     let mut reports = Vec::new();

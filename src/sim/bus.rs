@@ -40,6 +40,9 @@ pub enum BusError {
     NotProtected(String),
 }
 
+/// [s] the default spacing of the input messages' schedules ([`SensorBus::stagger_schedule`]).
+pub const DEFAULT_STAGGER_S: f64 = 0.001;
+
 #[derive(Clone, Debug)]
 struct TxSlot {
     message: usize,
@@ -169,11 +172,9 @@ impl SensorBus {
             }
             slot.groups |= input.sensor_group();
         }
-        // Stagger the schedules: message k starts k ms late (modulo its period).
+        // Stagger the schedules (`stagger_schedule`): message k starts k ms late (modulo its
+        // period).
         tx.sort_by_key(|s| net.messages[s.message].id);
-        for (k, s) in tx.iter_mut().enumerate() {
-            s.next_s = (k as f64 * 0.001) % s.period_s;
-        }
         let outputs = [
             Output::TorqueRequestFl,
             Output::TorqueRequestFr,
@@ -202,14 +203,26 @@ impl SensorBus {
             // Half a period of margin so that a frame exactly on time never times out.
             inv.timeout_s = (f64::from(timeout_cycles) + 0.5) * period_s(net, b.message);
         }
-        Ok(Self {
+        let mut bus = Self {
             net: net.clone(),
             tx,
             inverters,
             own: OwnFrames::new(net, map),
             values: [f64::NAN; MAX_SIGNALS],
             counters: BusCounters::default(),
-        })
+        };
+        bus.stagger_schedule(DEFAULT_STAGGER_S);
+        Ok(bus)
+    }
+
+    /// Lay the input messages' schedules out anew: message k (by identifier) first sends at
+    /// `k * stagger_s` [s], modulo its cycle time (1 ms by default: on tvgw's network wheel
+    /// speeds, steering and IMU at 0, 1 and 2 ms of each period). Before any frame was sent;
+    /// [`SensorBus::delay_schedule`] after it adds to it.
+    pub fn stagger_schedule(&mut self, stagger_s: f64) {
+        for (k, s) in self.tx.iter_mut().enumerate() {
+            s.next_s = (k as f64 * stagger_s) % s.period_s;
+        }
     }
 
     /// Start every message's schedule `delay_s` [s] later: the sensors' phase against the
@@ -399,6 +412,39 @@ mod tests {
         let mut vals = vec![0.0; net.messages[b.message].signals.len()];
         net.messages[b.message].decode(f.data(), &mut vals).unwrap();
         assert!((b.to_si(vals[b.signal]) - 0.2).abs() < 0.01f64.to_radians());
+    }
+
+    /// [ms] when each of the three 5 ms messages first sends.
+    fn first_sends_ms(bus: &mut SensorBus, net: &Network) -> Vec<(String, u64)> {
+        let mut out = Vec::new();
+        let mut first = std::collections::BTreeMap::new();
+        for k in 0..10u64 {
+            out.clear();
+            bus.poll(k as f64 * 0.001, &Readings::default(), &mut out);
+            for (_, f) in &out {
+                let m = &net.messages[net.message_index(f.raw_id(), false).unwrap()];
+                if m.cycle_time_ms == Some(5) {
+                    first.entry(m.name.clone()).or_insert(k);
+                }
+            }
+        }
+        first.into_iter().collect()
+    }
+
+    #[test]
+    fn the_schedule_staggers_and_delays_by_identifier_modulo_the_period() {
+        let (net, _, mut default_bus) = bus();
+        let ms = |v: &[(&str, u64)]| -> Vec<(String, u64)> {
+            v.iter().map(|(n, t)| (n.to_string(), *t)).collect()
+        };
+        let default = ms(&[("IMU", 2), ("STEERING", 1), ("WHEEL_SPEEDS", 0)]);
+        assert_eq!(first_sends_ms(&mut default_bus, &net), default);
+        let (_, _, mut spread) = bus();
+        spread.stagger_schedule(0.003);
+        spread.delay_schedule(0.002);
+        // 0, 3, 6 ms modulo 5, then 2 ms later: the set spreads over 3 ms of the period.
+        let want = ms(&[("IMU", 3), ("STEERING", 5), ("WHEEL_SPEEDS", 2)]);
+        assert_eq!(first_sends_ms(&mut spread, &net), want);
     }
 
     #[test]

@@ -132,6 +132,15 @@ impl SimVehicle {
         self
     }
 
+    /// The same vehicle with its sensor messages' schedules laid out anew: message k (by
+    /// identifier) first sends at `delay_s + k * stagger_s` [s], `k * stagger_s` modulo its
+    /// cycle time ([`SensorBus::stagger_schedule`], [`SensorBus::delay_schedule`]).
+    pub fn with_sensor_phase(mut self, delay_s: f64, stagger_s: f64) -> Self {
+        self.bus.stagger_schedule(stagger_s);
+        self.bus.delay_schedule(delay_s);
+        self
+    }
+
     /// The fault injector and its counters, when faults were given.
     pub fn faults(&self) -> Option<&FaultInjector> {
         self.faults.as_ref().map(|(f, _)| f)
@@ -424,10 +433,19 @@ pub struct RunResult {
     pub course: Option<Course>,
     /// Gateway cycles run, and of them those the completed sensor set triggered.
     pub cycles: (u64, u64),
+    /// [us] the longest time between two gateway cycles.
+    pub max_cycle_gap_us: u64,
 }
 
 /// Drive `vehicle` with `gw` for the scenario's duration, on the gateway's trigger mode
 /// ([`Gateway::set_trigger_mode`]); log every 5 ms.
+///
+/// Data-triggered, a cycle falls due at a plant step (the frame that completes the sensor
+/// set) or between two: the fallback deadline 1.25 periods after a data cycle, the end of the
+/// shortest gap. One due between two steps runs at its own time, as the daemon runs it (no
+/// frame arrives in between: the sensors send at plant steps), and its frames reach the motors
+/// at the next step, as the real-time vehicle takes them; rounded up to the step, the fallback
+/// would let a gap reach 7 ms where the daemon's is at most 6.25 ms.
 pub fn run(vehicle: SimVehicle, gw: &mut Gateway) -> RunResult {
     run_with(vehicle, gw, |_| {})
 }
@@ -447,8 +465,19 @@ pub fn run_with(
     let mut tx = TxFrames::default();
     let data = gw.trigger_mode() == TriggerMode::Data;
     let mut last = None;
+    // The frames of a cycle run between two plant steps, for the next step.
+    let mut between: Vec<BusFrame> = Vec::with_capacity(8);
+    let (mut last_cycle_us, mut max_cycle_gap_us) = (None::<u64>, 0);
+    let mut gap = |t_us: u64| {
+        if let Some(t0) = last_cycle_us.replace(t_us) {
+            max_cycle_gap_us = max_cycle_gap_us.max(t_us - t0);
+        }
+    };
     for n in 0..=steps {
         let t_us = vehicle.time_us();
+        for (bus, f) in between.drain(..) {
+            vehicle.on_frame(bus, &f);
+        }
         rx.clear();
         vehicle.emit(&mut rx);
         for (bus, f) in &rx {
@@ -462,6 +491,7 @@ pub fn run_with(
         };
         if let Some(trigger) = trigger {
             let report = gw.cycle_by(trigger, t_us, 0, &mut tx);
+            gap(t_us);
             after_cycle(gw);
             for (bus, f) in tx.iter() {
                 vehicle.on_frame(bus, f);
@@ -472,6 +502,17 @@ pub fn run_with(
             rows.push(vehicle.trace_row(&GatewayStatus::of(r)));
         }
         if n < steps {
+            let next_us = ((vehicle.time_s() + h) * 1e6).round() as u64;
+            let wake_us = if data { gw.wake_us(t_us) } else { next_us };
+            if (t_us + 1..next_us).contains(&wake_us) {
+                if let Some(trigger) = gw.due(wake_us) {
+                    let report = gw.cycle_by(trigger, wake_us, 0, &mut tx);
+                    gap(wake_us);
+                    after_cycle(gw);
+                    between.extend(tx.iter().map(|(bus, f)| (bus, *f)));
+                    last = Some(report);
+                }
+            }
             vehicle.advance();
         }
     }
@@ -482,6 +523,7 @@ pub fn run_with(
         bus: vehicle.bus_counters(),
         course: vehicle.scenario.course.clone(),
         cycles: (gw.counters().cycles, gw.counters().data_triggered),
+        max_cycle_gap_us,
     }
 }
 
