@@ -211,3 +211,48 @@ fn offline_the_fallback_deadline_runs_at_its_own_time_as_in_the_daemon() {
     assert_eq!(quiet.max_cycle_gap_us, P_US + P_US / 4);
     assert!(quiet.cycles.1 < nominal.cycles.1, "{:?}", quiet.cycles);
 }
+
+#[test]
+fn sensors_spread_over_more_than_half_a_period_are_reported_not_silent() {
+    let cfg = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let run = |stagger_s: f64| {
+        let s = Scenario::build(
+            ScenarioName::StepSteer,
+            &cfg.vehicle,
+            ScenarioOptions {
+                duration_s: Some(1.0),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let v = SimVehicle::new(&cfg.vehicle, &cfg.plant, s, &net, &map)
+            .unwrap()
+            .with_sensor_phase(0.0, stagger_s);
+        let warning = v.sensor_set_spread_warning();
+        let mut gw = Gateway::new(&cfg.core(), net.clone(), map.clone(), Mode::MpcCoupled).unwrap();
+        gw.set_trigger_mode(TriggerMode::Data);
+        (warning, closed_loop::run(v, &mut gw))
+    };
+    // 0, 1 and 2 ms: the set completes, nothing to report.
+    let (warning, near) = run(0.001);
+    assert_eq!(warning, None);
+    assert_eq!(near.set_spread_wide, 0);
+    assert!(near.cycles.1 + 2 >= near.cycles.0, "{:?}", near.cycles);
+    // 0, 3 and 6 ms, i.e. 0, 3 and 1 ms of the period: 3 ms of spread. Known before the start,
+    // and every deadline cycle after the first counted.
+    let (warning, wide) = run(0.003);
+    let w = warning.expect("a warning at start");
+    assert!(
+        w.contains("WHEEL_SPEEDS, STEERING, IMU") && w.contains("3.00 ms"),
+        "{w}"
+    );
+    assert_eq!(wide.cycles.1, 0, "never data-triggered");
+    assert!(
+        wide.set_spread_wide + 2 >= wide.cycles.0,
+        "{} of {:?}",
+        wide.set_spread_wide,
+        wide.cycles
+    );
+}

@@ -91,6 +91,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .phase
         .apply(vehicle)?
         .with_faults(FaultInjector::new(&args.faults, &net)?.with_map(&map));
+    if let Some(w) = vehicle.sensor_set_spread_warning() {
+        tracing::warn!("{w} (of a gateway with `trigger = \"data\"`)");
+    }
 
     // One socket per bus: the gateway's frames there (torque requests, status) in; the input
     // frames of that bus out.

@@ -139,6 +139,11 @@ fn run_one(s: &Setup, mode: Mode) -> anyhow::Result<(RunResult, Vec<EnvelopeRepo
         &s.map,
     )?;
     let vehicle = s.phase.apply(vehicle)?;
+    if p.trigger == TriggerMode::Data {
+        if let Some(w) = vehicle.sensor_set_spread_warning() {
+            eprintln!("tvgw simulate: warning: {w}");
+        }
+    }
     let mut gw = Gateway::new(&p.core, s.net.clone(), s.map.clone(), mode)?;
     gw.set_trigger_mode(p.trigger);
     let mut reports = Vec::new();
@@ -178,6 +183,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         let trigger = match s.params.trigger {
             TriggerMode::Deadline => String::new(),
+            TriggerMode::Data if r.set_spread_wide > 0 => format!(
+                " ({} of {} cycles data-triggered; in {} the sensor set had sent but spread over \
+                 more than half a period)",
+                r.cycles.1, r.cycles.0, r.set_spread_wide
+            ),
             TriggerMode::Data => {
                 format!(" ({} of {} cycles data-triggered)", r.cycles.1, r.cycles.0)
             }

@@ -20,6 +20,10 @@ use super::record::Recorder;
 use super::stats::{CycleStats, StatsSummary};
 use super::GatewayParams;
 
+/// Deadline cycles with the sensor set spread too wide for the data trigger before the
+/// daemon warns (0.1 s at 5 ms: not a single late frame).
+const SPREAD_WARN_CYCLES: u64 = 20;
+
 /// What the cycle thread works with.
 pub(super) struct CycleCtx {
     pub gateway: Gateway,
@@ -100,6 +104,18 @@ pub(super) fn cycle_thread(mut cx: CycleCtx) -> CycleResult {
             .cycle_by(trigger, now_us, lp.last_compute_us, &mut lp.out);
         send(&cx, &mut lp, now_us);
         measure(&cx, &mut lp, &wake, newest_input_us, trigger);
+        if report.set_spread_wide {
+            lp.total.set_spread_wide += 1;
+            lp.interval.set_spread_wide += 1;
+            if lp.total.set_spread_wide == SPREAD_WARN_CYCLES {
+                tracing::warn!(
+                    "the sensor set ({}) has sent but spread over more than half a period in {} \
+                     cycles: the data trigger cannot complete it, the cycles run on the deadline",
+                    cx.gateway.sensor_set().join(", "),
+                    SPREAD_WARN_CYCLES
+                );
+            }
+        }
         if (report.state, report.faults) != (lp.last.state, lp.last.faults) {
             log_state_change(&lp.last, &report);
         }

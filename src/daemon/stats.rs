@@ -18,6 +18,9 @@ pub struct CycleStats {
     /// Of them, cycles the completed sensor set triggered (`[gateway] trigger = "data"`);
     /// the others ran on the deadline.
     pub data_triggered: u64,
+    /// Deadline cycles the data trigger could not run: the sensor set had all sent, spread
+    /// over more than half a period (`gateway::CycleReport::set_spread_wide`).
+    pub set_spread_wide: u64,
     /// Deadlines that passed without a cycle (the thread woke up a period or more late).
     pub missed: u64,
     /// Cycles whose frames left after the next deadline (lateness plus compute over a
@@ -64,6 +67,7 @@ impl CycleStats {
         self.jitter.clear();
         self.cycles = 0;
         self.data_triggered = 0;
+        self.set_spread_wide = 0;
         self.missed = 0;
         self.overruns = 0;
     }
@@ -73,6 +77,7 @@ impl CycleStats {
         StatsSummary {
             cycles: self.cycles,
             data_triggered: self.data_triggered,
+            set_spread_wide: self.set_spread_wide,
             missed: self.missed,
             overruns: self.overruns,
             compute: Percentiles::from(&self.compute),
@@ -89,6 +94,8 @@ pub struct StatsSummary {
     pub cycles: u64,
     /// Cycles the sensor set triggered (the rest: the deadline).
     pub data_triggered: u64,
+    /// Deadline cycles whose sensor set had sent but spread over more than half a period.
+    pub set_spread_wide: u64,
     pub missed: u64,
     pub overruns: u64,
     pub compute: Percentiles,
@@ -115,6 +122,14 @@ impl fmt::Display for StatsSummary {
         if self.data_triggered > 0 {
             write!(f, " (data-triggered cycles {})", self.input_to_tx_data)?;
         }
+        if self.set_spread_wide > 0 {
+            write!(
+                f,
+                "; in {} deadline cycles the sensor set had sent but spread over more than \
+                 half a period (the data trigger cannot complete it)",
+                self.set_spread_wide
+            )?;
+        }
         Ok(())
     }
 }
@@ -138,5 +153,12 @@ mod tests {
         let text = m.to_string();
         assert!(text.contains("missed deadlines 2"), "{text}");
         assert!(text.contains("(1 data-triggered)"), "{text}");
+        assert!(!text.contains("spread"), "{text}");
+        s.set_spread_wide = 3;
+        let text = s.summary().to_string();
+        assert!(
+            text.contains("in 3 deadline cycles the sensor set"),
+            "{text}"
+        );
     }
 }

@@ -80,6 +80,9 @@ pub struct Counters {
     pub cycles: u64,
     /// Of them, cycles the completed sensor set triggered (the rest ran on the deadline).
     pub data_triggered: u64,
+    /// Deadline cycles in `data` mode whose sensor set had all sent but spread over more than
+    /// half a period (`trigger::Schedule::spread_too_wide`): the data trigger cannot work.
+    pub set_spread_wide: u64,
     /// State changes.
     pub state_changes: u64,
     /// Cycles in which the controller returned a non-finite value.

@@ -46,7 +46,9 @@ mod tx;
 
 pub use counters::{Counters, MessageCounters};
 pub use own_frames::{OwnFrame, OwnFrames};
-pub use trigger::{Trigger, TriggerMode, MIN_GAP_FRACTION, SLACK_FRACTION};
+pub use trigger::{
+    phase_spread_us, phases_complete_a_set, Trigger, TriggerMode, MIN_GAP_FRACTION, SLACK_FRACTION,
+};
 pub use tx::{TxFrames, MAX_TX_FRAMES};
 
 use correction::Correction;
@@ -110,6 +112,9 @@ pub struct CycleReport {
     pub guard_limited: u8,
     /// What made the cycle run ([`trigger`]).
     pub trigger: Trigger,
+    /// A deadline cycle the data trigger could not run: the sensor set had all sent, spread
+    /// over more than half a period (`trigger::Schedule::spread_too_wide`).
+    pub set_spread_wide: bool,
 }
 
 /// A network, map or parameter set the gateway cannot run with.
@@ -263,6 +268,9 @@ impl Gateway {
     ) -> CycleReport {
         self.counters.cycles += 1;
         self.counters.data_triggered += u64::from(trigger == Trigger::Data);
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        let set_spread_wide = self.schedule.spread_too_wide(trigger, set);
+        self.counters.set_spread_wide += u64::from(set_spread_wide);
         self.schedule.ran(trigger, now_us);
         let dt_s = self.dt_s(now_us);
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
@@ -329,6 +337,7 @@ impl Gateway {
             guard_violations: guarded.violations,
             guard_limited: guarded.limited,
             trigger,
+            set_spread_wide,
         }
     }
 

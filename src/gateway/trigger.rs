@@ -30,7 +30,11 @@
 //! simulated bus's 0/1/2 ms phases and a first cycle at 0 it completes at the wheel speeds'
 //! frame, with the steering and IMU frames 4 and 3 ms old, no better than the deadline.)
 //! Sensors whose phases spread over more than half a period never complete a set: the
-//! deadline runs every cycle, as today.
+//! deadline runs every cycle, as today. That is not silent: a deadline cycle in `data` mode
+//! whose members all sent since the last cycle, spread wider than that, is reported
+//! ([`Schedule::spread_too_wide`], the `set_spread_wide` counter, the daemon's statistics),
+//! and where the phases are known before the start (the simulator), [`phase_spread_us`]
+//! says so at once.
 //!
 //! The bounds, in control periods P:
 //!
@@ -60,6 +64,28 @@ pub const SLACK_FRACTION: f64 = 0.25;
 pub const MIN_GAP_FRACTION: f64 = 0.5;
 /// [P] the widest spread of the set's latest frames that still makes a complete set.
 pub const SPAN_FRACTION: f64 = 0.5;
+
+/// [us] how far `phases_us` (each modulo `period_us`) spread on the circle of one period:
+/// the shortest arc that holds them all (0 for none or one).
+pub fn phase_spread_us(phases_us: &[u64], period_us: u64) -> u64 {
+    let p = period_us.max(1);
+    let mut ph: Vec<u64> = phases_us.iter().map(|t| t % p).collect();
+    ph.sort_unstable();
+    let (Some(&first), Some(&last)) = (ph.first(), ph.last()) else {
+        return 0;
+    };
+    let widest_gap = ph
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(first + p - last, u64::max);
+    p - widest_gap
+}
+
+/// Whether sensors at `phases_us` can complete a set of a `period_us` schedule: their spread
+/// at most [`SPAN_FRACTION`] of a period.
+pub fn phases_complete_a_set(phases_us: &[u64], period_us: u64) -> bool {
+    phase_spread_us(phases_us, period_us) <= (period_us as f64 * SPAN_FRACTION).round() as u64
+}
 
 /// What makes a cycle run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -167,6 +193,20 @@ impl Schedule {
         !self.set.is_empty()
             && newest - oldest.min(newest) <= self.span_us
             && self.last_cycle_us.map_or(true, |t| newest > t)
+    }
+
+    /// Whether a cycle about to run by `trigger` is one the data trigger should have run and
+    /// could not: `data` mode, the deadline, every member of the set sent since the last
+    /// cycle, but their frames spread over more than [`SPAN_FRACTION`] of a period.
+    pub fn spread_too_wide(&self, trigger: Trigger, set: SetTimes) -> bool {
+        let Some((oldest, newest)) = set else {
+            return false;
+        };
+        self.mode == TriggerMode::Data
+            && trigger == Trigger::Deadline
+            && !self.set.is_empty()
+            && newest.saturating_sub(oldest) > self.span_us
+            && self.last_cycle_us.is_some_and(|t| oldest > t)
     }
 
     /// [us] the next deadline; the first is the first time asked (the first cycle runs at
@@ -346,6 +386,47 @@ mod tests {
             }
         }
         assert_eq!(cycles, 20, "40 sets in 10 ms: 20 cycles");
+    }
+
+    #[test]
+    fn a_set_spread_over_more_than_half_a_period_is_seen_and_reported() {
+        assert_eq!(phase_spread_us(&[0, 1000, 2000], P), 2000);
+        assert_eq!(
+            phase_spread_us(&[4500, 500], P),
+            1000,
+            "across the period's end"
+        );
+        assert_eq!(phase_spread_us(&[0, 3000, 6000], P), 3000, "0, 3 and 1 ms");
+        assert_eq!(phase_spread_us(&[], P), 0);
+        assert!(phases_complete_a_set(&[0, 1000, 2500], P));
+        assert!(!phases_complete_a_set(&[0, 1000, 2600], P));
+        // Members at 0, 1 and 3 ms of each period: the set never completes, every cycle runs
+        // on the deadline and each one after the first is reported.
+        let mut s = schedule();
+        let mut latest = [None; 3];
+        let (mut wide, mut cycles) = (0, 0);
+        for t in (0..20 * P).step_by(500) {
+            if let Some(k) = [0, 1000, 3000].iter().position(|&ph| t % P == ph) {
+                latest[k] = Some(t);
+            }
+            if let Some(tr) = s.due(t, times(latest)) {
+                assert_eq!(tr, Trigger::Deadline);
+                wide += u64::from(s.spread_too_wide(tr, times(latest)));
+                s.ran(tr, t);
+                cycles += 1;
+            }
+        }
+        assert_eq!((cycles, wide), (20, 19));
+        // A quiet member is not a wide spread: its frame is older than the last cycle.
+        assert!(!s.spread_too_wide(
+            Trigger::Deadline,
+            times([Some(0), Some(99_000), Some(99_500)])
+        ));
+        s.set_mode(TriggerMode::Deadline);
+        assert!(
+            !s.spread_too_wide(Trigger::Deadline, times(latest)),
+            "deadline mode"
+        );
     }
 
     #[test]

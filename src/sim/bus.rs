@@ -95,6 +95,8 @@ pub struct SensorBus {
     own: OwnFrames,
     values: [f64; MAX_SIGNALS],
     counters: BusCounters,
+    /// [s] the torque requests' cycle time: the gateway's control period.
+    control_period_s: f64,
 }
 
 fn input_value(r: &Readings, i: Input) -> f64 {
@@ -181,6 +183,7 @@ impl SensorBus {
             Output::TorqueRequestRl,
             Output::TorqueRequestRr,
         ];
+        let mut control_period_s = DEFAULT_PERIOD_S;
         let mut inverters = [Inverter {
             output: Output::TorqueRequestFl,
             id: (Bus::MAIN, 0, false),
@@ -202,6 +205,7 @@ impl SensorBus {
             inv.id = (msg.bus, msg.id, msg.extended);
             // Half a period of margin so that a frame exactly on time never times out.
             inv.timeout_s = (f64::from(timeout_cycles) + 0.5) * period_s(net, b.message);
+            control_period_s = period_s(net, b.message);
         }
         let mut bus = Self {
             net: net.clone(),
@@ -210,9 +214,27 @@ impl SensorBus {
             own: OwnFrames::new(net, map),
             values: [f64::NAN; MAX_SIGNALS],
             counters: BusCounters::default(),
+            control_period_s,
         };
         bus.stagger_schedule(DEFAULT_STAGGER_S);
         Ok(bus)
+    }
+
+    /// The sensor set a data-triggered gateway waits for (the input messages whose cycle time
+    /// is at most the control period, `gateway::trigger`), each with the phase [us] of its
+    /// schedule; and the control period [us].
+    pub fn sensor_set_phases(&self) -> (Vec<(&str, u64)>, u64) {
+        let period_us = (self.control_period_s * 1e6).round() as u64;
+        let set = self
+            .tx
+            .iter()
+            .filter(|s| (s.period_s * 1e6).round() as u64 <= period_us)
+            .map(|s| {
+                let name = self.net.messages[s.message].name.as_str();
+                (name, (s.next_s * 1e6).round() as u64)
+            })
+            .collect();
+        (set, period_us)
     }
 
     /// Lay the input messages' schedules out anew: message k (by identifier) first sends at

@@ -19,7 +19,10 @@ use super::PlantParams;
 use crate::can::map::SignalMap;
 use crate::can::{CanFrame, Network};
 use crate::control::Mode;
-use crate::gateway::{Bus, CoreParams, Gateway, GatewayError, Trigger, TriggerMode, TxFrames};
+use crate::gateway::{
+    phase_spread_us, phases_complete_a_set, Bus, CoreParams, Gateway, GatewayError, Trigger,
+    TriggerMode, TxFrames,
+};
 use crate::vehicle::{VehicleParams, G};
 
 /// [s] the controller's cycle (paper Table 4: Ts = 5 ms).
@@ -139,6 +142,25 @@ impl SimVehicle {
         self.bus.stagger_schedule(stagger_s);
         self.bus.delay_schedule(delay_s);
         self
+    }
+
+    /// A warning when the sensor set's phases spread over more than half a control period:
+    /// a data-triggered gateway then never completes the set and runs every cycle on the
+    /// deadline (`gateway::trigger`); `None` when they can complete it.
+    pub fn sensor_set_spread_warning(&self) -> Option<String> {
+        let (set, period_us) = self.bus.sensor_set_phases();
+        let phases: Vec<u64> = set.iter().map(|&(_, t)| t).collect();
+        if phases_complete_a_set(&phases, period_us) {
+            return None;
+        }
+        let names: Vec<&str> = set.iter().map(|&(n, _)| n).collect();
+        Some(format!(
+            "the sensor set's phases ({}) spread over {:.2} ms, more than half the {:.2} ms \
+             period: a data-triggered cycle never completes the set and runs on the deadline",
+            names.join(", "),
+            phase_spread_us(&phases, period_us) as f64 / 1000.0,
+            period_us as f64 / 1000.0
+        ))
     }
 
     /// The fault injector and its counters, when faults were given.
@@ -435,6 +457,9 @@ pub struct RunResult {
     pub cycles: (u64, u64),
     /// [us] the longest time between two gateway cycles.
     pub max_cycle_gap_us: u64,
+    /// Deadline cycles the data trigger could not run: the sensor set spread over more than
+    /// half a period (`Counters::set_spread_wide`).
+    pub set_spread_wide: u64,
 }
 
 /// Drive `vehicle` with `gw` for the scenario's duration, on the gateway's trigger mode
@@ -524,6 +549,7 @@ pub fn run_with(
         course: vehicle.scenario.course.clone(),
         cycles: (gw.counters().cycles, gw.counters().data_triggered),
         max_cycle_gap_us,
+        set_spread_wide: gw.counters().set_spread_wide,
     }
 }
 
