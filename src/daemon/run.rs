@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::gateway::{Counters, CycleReport, Gateway};
+use crate::gateway::{Counters, CycleReport, Gateway, TriggerMode};
 use crate::rt::{BusCountersSnapshot, RxLoop, Timebase, Transport};
 
 use super::cycle::{cycle_thread, CycleCtx};
@@ -122,7 +122,23 @@ pub fn run_buses(
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
     gateway.set_trigger_mode(params.trigger);
-    let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
+    // Data-triggered, the receive threads are on the path to the cycle: real-time too, one
+    // step below the cycle thread (which preempts them).
+    let rx_priority = match params.trigger {
+        TriggerMode::Data => params
+            .rt_priority
+            .saturating_sub(1)
+            .max(1)
+            .min(params.rt_priority),
+        TriggerMode::Deadline => 0,
+    };
+    let rx = RxLoop::spawn_buses_at(
+        "tvgw-rx",
+        buses.clone(),
+        tb,
+        params.rx_queue_frames,
+        rx_priority,
+    )?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let cx = CycleCtx {
         gateway,

@@ -62,6 +62,22 @@ impl RxLoop {
         tb: Timebase,
         capacity: usize,
     ) -> io::Result<RxLoop> {
+        Self::spawn_buses_at(name, buses, tb, capacity, 0)
+    }
+
+    /// [`RxLoop::spawn_buses`] with the receive threads at SCHED_FIFO `priority` (0: normal
+    /// scheduling; a refusal is logged and they run on normally). Where the cycle waits on
+    /// the receive thread (the data-triggered cycle), a receive thread under normal
+    /// scheduling waits for whatever ordinary task the frame's arrival interrupted (on a
+    /// shared CPU the sender itself, until it sleeps again): hundreds of microseconds now and
+    /// then.
+    pub fn spawn_buses_at(
+        name: &str,
+        buses: Vec<Arc<dyn Transport>>,
+        tb: Timebase,
+        capacity: usize,
+        priority: u8,
+    ) -> io::Result<RxLoop> {
         let (tx, queue) = sync_channel(capacity.max(1));
         let stop = Arc::new(AtomicBool::new(false));
         let dropped = Arc::new(AtomicU64::new(0));
@@ -80,9 +96,14 @@ impl RxLoop {
             } else {
                 name.to_string()
             };
-            let spawned = std::thread::Builder::new()
-                .name(thread)
-                .spawn(move || receive(&*transport, bus, &tx, tb, &stop, &dropped));
+            let spawned = std::thread::Builder::new().name(thread).spawn(move || {
+                if priority > 0 {
+                    if let Err(e) = super::sched::set_fifo(priority) {
+                        tracing::warn!("receive thread: cannot set SCHED_FIFO {priority} ({e})");
+                    }
+                }
+                receive(&*transport, bus, &tx, tb, &stop, &dropped)
+            });
             match spawned {
                 Ok(h) => rx.handles.push(h),
                 Err(e) => {
