@@ -17,7 +17,11 @@
 //!    ratios.
 //!
 //! `cargo bench --bench trigger`; `TVGW_BENCH_TRIGGER_S` seconds per round (default 6),
-//! `TVGW_BENCH_TRIGGER_ROUNDS` rounds per trigger (default 2).
+//! `TVGW_BENCH_TRIGGER_ROUNDS` rounds per trigger (default 2), `TVGW_BENCH_TRIGGER_RT` the
+//! daemon's cycle thread at that SCHED_FIFO priority with its memory locked, as deployed
+//! (default 0: normal scheduling; a refusal is printed) and the vehicle's plant loop 10
+//! below it (sensor ECUs are on time whatever the gateway's host runs),
+//! `TVGW_BENCH_TRIGGER_LATENCY_ONLY=1` part 2 alone.
 
 mod support;
 
@@ -220,6 +224,15 @@ fn daemon_round(
     let gw = Gateway::new(&cfg.core(), net.clone(), map.clone(), MODE).expect("gateway");
     let mut params = cfg.gateway.clone();
     params.trigger = t;
+    let rt = env_or("TVGW_BENCH_TRIGGER_RT", 0.0).clamp(0.0, 99.0) as u8;
+    if rt > 0 {
+        (params.rt_priority, params.mlockall) = (rt, true);
+        // The sensors of a vehicle are ECUs of their own, on time whatever the gateway's
+        // host runs: the plant loop (this thread) real-time too, below the daemon's threads.
+        if let Err(e) = tvgw::rt::sched::set_fifo(rt.saturating_sub(10).max(1)) {
+            println!("real-time settings: the vehicle's plant loop: {e}");
+        }
+    }
     let daemon = {
         let stop = stop.clone();
         std::thread::spawn(move || daemon::run(gw, ecu, DaemonOptions::new(params, stop)))
@@ -234,6 +247,9 @@ fn daemon_round(
     stop.store(true, Ordering::Relaxed);
     let report = daemon.join().expect("daemon thread").expect("daemon");
     assert!(run.saw_gateway, "the vehicle never saw the gateway");
+    for w in &report.rt_warnings {
+        println!("real-time settings: {w}");
+    }
     report.stats
 }
 
@@ -287,6 +303,8 @@ fn main() {
     // `cargo bench` passes --bench; `cargo test --all-targets` does not: then the step steer
     // and one short latency round per trigger, as a smoke test that the bench still runs.
     let full = std::env::args().any(|a| a == "--bench");
-    closed_loop_figures(&cfg, &net, &map, full);
+    if env_or("TVGW_BENCH_TRIGGER_LATENCY_ONLY", 0.0) == 0.0 {
+        closed_loop_figures(&cfg, &net, &map, full);
+    }
     latency_figures(&cfg, &net, &map, full);
 }

@@ -27,10 +27,19 @@ pub const MAX_GAP_US: u64 = PERIOD_US * 3 / 2;
 /// [us] wake-up jitter (lateness of the cycle thread behind its deadline), 99th percentile.
 pub const JITTER_P99_US: u64 = 50;
 /// [us] wake-up jitter, largest. 23 runs of the fixed-deadline tree stayed at or under
-/// 12 us; the tree with several buses, the data-triggered wait and the stability envelope
-/// showed single outliers of 138, 149 and 199 us (p99 at most 18 us in the same runs) in 3 of
-/// 22 tests of one run and none in the next. Their cause is not found yet, so the limit is
-/// the 250 us first chosen from 16 runs, not the 100 us the quieter runs allowed.
+/// 12 us. Two causes of larger ones were seen since:
+///
+/// - the data-triggered test, in every run of the whole suite (218, 248, 298 us in 3 of 3;
+///   p99 17-18 us): its cycle waits on the receive thread, which ran under normal
+///   scheduling. With the receive threads at SCHED_FIFO one below the cycle thread
+///   (`RxLoop::spawn_buses_at`): 94 and 17 us in 2 runs of the suite, 17-58 us in 6 runs of
+///   the test alone;
+/// - single outliers in fixed-deadline tests: 138, 149 and 199 us in 3 of 22 tests of one
+///   run (none in the next), 118-147 us in 3 of the 28 such tests of 2 later runs (the first fault
+///   tests of a VM; none in 3 runs before them). Their cause is not found.
+///
+/// So the limit stays the 250 us first chosen from 16 runs, not the 100 us the quieter runs
+/// allowed.
 pub const JITTER_MAX_US: u64 = 250;
 
 /// The whole number `key` of a JSON object from the daemon's summary.
