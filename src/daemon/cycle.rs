@@ -105,16 +105,7 @@ pub(super) fn cycle_thread(mut cx: CycleCtx) -> CycleResult {
         send(&cx, &mut lp, now_us);
         measure(&cx, &mut lp, &wake, newest_input_us, trigger);
         if report.set_spread_wide {
-            lp.total.set_spread_wide += 1;
-            lp.interval.set_spread_wide += 1;
-            if lp.total.set_spread_wide == SPREAD_WARN_CYCLES {
-                tracing::warn!(
-                    "the sensor set ({}) has sent but spread over more than half a period in {} \
-                     cycles: the data trigger cannot complete it, the cycles run on the deadline",
-                    cx.gateway.sensor_set().join(", "),
-                    SPREAD_WARN_CYCLES
-                );
-            }
+            count_spread_wide(&cx, &mut lp);
         }
         if (report.state, report.faults) != (lp.last.state, lp.last.faults) {
             log_state_change(&lp.last, &report);
@@ -204,6 +195,21 @@ fn feed_until_due(cx: &mut CycleCtx) -> (Wakeup, u64, Option<u64>, Trigger) {
                 r.push(item.t_us, item.bus, &item.frame);
             }
         }
+    }
+}
+
+/// A cycle the data trigger could not run, the sensor set spread too wide: counted, and
+/// warned about once it is no single late frame.
+fn count_spread_wide(cx: &CycleCtx, lp: &mut Loop) {
+    lp.total.set_spread_wide += 1;
+    lp.interval.set_spread_wide += 1;
+    if lp.total.set_spread_wide == SPREAD_WARN_CYCLES {
+        tracing::warn!(
+            "the sensor set ({}) has sent but spread over more than half a period in {} \
+             cycles: the data trigger cannot complete it, the cycles run on the deadline",
+            cx.gateway.sensor_set().join(", "),
+            SPREAD_WARN_CYCLES
+        );
     }
 }
 

@@ -268,9 +268,7 @@ impl Gateway {
     ) -> CycleReport {
         self.counters.cycles += 1;
         self.counters.data_triggered += u64::from(trigger == Trigger::Data);
-        let set = self.rx.rx_times(self.schedule.sensor_set());
-        let set_spread_wide = self.schedule.spread_too_wide(trigger, set);
-        self.counters.set_spread_wide += u64::from(set_spread_wide);
+        let set_spread_wide = self.spread_too_wide(trigger);
         self.schedule.ran(trigger, now_us);
         let dt_s = self.dt_s(now_us);
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
@@ -339,6 +337,15 @@ impl Gateway {
             trigger,
             set_spread_wide,
         }
+    }
+
+    /// Whether the cycle about to run by `trigger` is one the data trigger could not run, its
+    /// sensor set spread too wide (`trigger::Schedule::spread_too_wide`); counted.
+    fn spread_too_wide(&mut self, trigger: Trigger) -> bool {
+        let set = self.rx.rx_times(self.schedule.sensor_set());
+        let wide = self.schedule.spread_too_wide(trigger, set);
+        self.counters.set_spread_wide += u64::from(wide);
+        wide
     }
 
     /// Run cycles on `mode` ([`trigger`]): the deadline only (the default), or as soon as

@@ -40,6 +40,7 @@ pub mod scenario;
 pub mod sensors;
 pub mod standard;
 pub mod study;
+pub mod summary;
 pub mod tire;
 pub mod tire_shape;
 pub mod trace;
