@@ -32,10 +32,10 @@ pub const JITTER_P99_US: u64 = 50;
 /// - the data-triggered test, in every run of the whole suite (218, 248, 298 us in 3 of 3;
 ///   p99 17-18 us): its cycle waits on the receive thread, which ran under normal
 ///   scheduling. With the receive threads at SCHED_FIFO one below the cycle thread
-///   (`RxLoop::spawn_buses_at`): 94 and 17 us in 2 runs of the suite, 17-58 us in 6 runs of
-///   the test alone;
+///   (`RxLoop::spawn_buses_at`): 94, 17 and 102 us in 3 runs of the suite, 17-58 us in 6
+///   runs of the test alone; the ~100 us left is the first data-triggered cycle of the run;
 /// - single outliers in fixed-deadline tests: 138, 149 and 199 us in 3 of 22 tests of one
-///   run (none in the next), 118-147 us in 3 of the 28 such tests of 2 later runs (the first fault
+///   run (none in the next), 118-147 us in 3 of the 42 such tests of 3 later runs (the first fault
 ///   tests of a VM; none in 3 runs before them). Their cause is not found.
 ///
 /// So the limit stays the 250 us first chosen from 16 runs, not the 100 us the quieter runs
