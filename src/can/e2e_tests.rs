@@ -1,6 +1,10 @@
 //! Tests of the E2E schemes: tvgw's own on the embedded network, and every algorithm against
 //! published values (AUTOSAR's E2E protocol examples, frames recorded from vehicles) or
 //! another implementation's definition written out here.
+//!
+//! Why this is long: one test per scheme, field layout and refusal, each with its published
+//! check values written out; they share the one-message network builder below, and split by
+//! scheme they would repeat it.
 
 use super::*;
 use crate::can::dbc::Network;

@@ -19,7 +19,7 @@ use tvgw::sim::realtime::{self, VehicleOptions, VehicleRun};
 use tvgw::sim::trace::write_trace;
 use tvgw::sim::SensorNoise;
 
-use super::args::{init_tracing, NetworkArgs, ScenarioArg};
+use super::args::{init_tracing, NetworkArgs, ScenarioArg, SensorPhaseArgs};
 
 /// Arguments of `tvgw sim-ecu`.
 #[derive(clap::Args, Debug)]
@@ -62,6 +62,9 @@ pub struct Args {
     /// motor-status-stop, motor-fault (see `tvgw::sim::faults`).
     #[arg(long = "fault", value_name = "KIND[:ARG]@T_S[+DUR_S]")]
     pub faults: Vec<FaultSpec>,
+    /// The sensors' phase.
+    #[command(flatten)]
+    pub phase: SensorPhaseArgs,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -82,8 +85,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "--wait-s must be a number of seconds >= 0"
     );
     let name = scenario.name;
-    let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?
+    let vehicle = SimVehicle::new(&config.vehicle, &config.plant, scenario, &net, &map)?;
+    let vehicle = args
+        .phase
+        .apply(vehicle)?
         .with_faults(FaultInjector::new(&args.faults, &net)?.with_map(&map));
+    if let Some(w) = vehicle.sensor_set_spread_warning() {
+        tracing::warn!("{w} (of a gateway with `trigger = \"data\"`)");
+    }
 
     // One socket per bus: the gateway's frames there (torque requests, status) in; the input
     // frames of that bus out.
@@ -117,6 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         wait_s: args.wait_s,
         no_wait: args.no_wait,
         stop,
+        log_frames: false,
     };
     let res = realtime::run_buses(vehicle, &net, &map, buses, opts)?;
 

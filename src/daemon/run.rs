@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::gateway::{Counters, CycleReport, Gateway};
+use crate::gateway::{Counters, CycleReport, Gateway, TriggerMode};
 use crate::rt::{io, BusCountersSnapshot, RxLoop, Timebase, Transport};
 
 use super::cycle::{cycle_thread, CycleCtx};
@@ -129,7 +129,23 @@ pub fn run_buses(
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
     gateway.set_trigger_mode(params.trigger);
-    let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
+    // Data-triggered, the receive tasks (the I/O thread) are on the path to the cycle: real-time too, one
+    // step below the cycle thread (which preempts them).
+    let rx_priority = match params.trigger {
+        TriggerMode::Data => params
+            .rt_priority
+            .saturating_sub(1)
+            .max(1)
+            .min(params.rt_priority),
+        TriggerMode::Deadline => 0,
+    };
+    let rx = RxLoop::spawn_buses_at(
+        "tvgw-rx",
+        buses.clone(),
+        tb,
+        params.rx_queue_frames,
+        rx_priority,
+    )?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let (tasks, stats) = Tasks::start(&opts, &heartbeat)?;
     let cx = CycleCtx {

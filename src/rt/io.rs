@@ -90,3 +90,11 @@ pub fn stop_on_signals(exit_on_second: bool) -> std::io::Result<Arc<AtomicBool>>
     });
     Ok(stop)
 }
+
+/// Put the I/O runtime's thread at SCHED_FIFO `priority`: the change is made by a task on
+/// that thread (a thread can only be named to the scheduler from inside, `sched::set_fifo`).
+/// For the data-triggered cycle, whose wake-up comes through the receive tasks.
+pub fn set_fifo(priority: u8) -> std::io::Result<()> {
+    let task = spawn(async move { super::sched::set_fifo(priority) })?;
+    join(task)?.unwrap_or_else(|| Err(std::io::Error::other("the I/O task was cancelled")))
+}

@@ -41,6 +41,9 @@ pub enum BusError {
     NotProtected(String),
 }
 
+/// [s] the default spacing of the input messages' schedules ([`SensorBus::stagger_schedule`]).
+pub const DEFAULT_STAGGER_S: f64 = 0.001;
+
 #[derive(Clone, Debug)]
 struct TxSlot {
     message: usize,
@@ -93,6 +96,8 @@ pub struct SensorBus {
     own: OwnFrames,
     values: [f64; MAX_SIGNALS],
     counters: BusCounters,
+    /// [s] the torque requests' cycle time: the gateway's control period.
+    control_period_s: f64,
 }
 
 fn input_value(r: &Readings, i: Input) -> f64 {
@@ -170,17 +175,16 @@ impl SensorBus {
             }
             slot.groups |= input.sensor_group();
         }
-        // Stagger the schedules: message k starts k ms late (modulo its period).
+        // Stagger the schedules (`stagger_schedule`): message k starts k ms late (modulo its
+        // period).
         tx.sort_by_key(|s| net.messages[s.message].id);
-        for (k, s) in tx.iter_mut().enumerate() {
-            s.next_s = (k as f64 * 0.001) % s.period_s;
-        }
         let outputs = [
             Output::TorqueRequestFl,
             Output::TorqueRequestFr,
             Output::TorqueRequestRl,
             Output::TorqueRequestRr,
         ];
+        let mut control_period_s = DEFAULT_PERIOD_S;
         let mut inverters = [Inverter {
             output: Output::TorqueRequestFl,
             id: (Bus::MAIN, 0, false),
@@ -202,15 +206,46 @@ impl SensorBus {
             inv.id = (msg.bus, msg.id, msg.extended);
             // Half a period of margin so that a frame exactly on time never times out.
             inv.timeout_s = (f64::from(timeout_cycles) + 0.5) * period_s(net, b.message);
+            control_period_s = period_s(net, b.message);
         }
-        Ok(Self {
+        let mut bus = Self {
             net: net.clone(),
             tx,
             inverters,
             own: OwnFrames::new(net, map),
             values: [f64::NAN; MAX_SIGNALS],
             counters: BusCounters::default(),
-        })
+            control_period_s,
+        };
+        bus.stagger_schedule(DEFAULT_STAGGER_S);
+        Ok(bus)
+    }
+
+    /// The sensor set a data-triggered gateway waits for (the input messages whose cycle time
+    /// is at most the control period, `gateway::trigger`), each with the phase [us] of its
+    /// schedule; and the control period [us].
+    pub fn sensor_set_phases(&self) -> (Vec<(&str, u64)>, u64) {
+        let period_us = (self.control_period_s * 1e6).round() as u64;
+        let set = self
+            .tx
+            .iter()
+            .filter(|s| (s.period_s * 1e6).round() as u64 <= period_us)
+            .map(|s| {
+                let name = self.net.messages[s.message].name.as_str();
+                (name, (s.next_s * 1e6).round() as u64)
+            })
+            .collect();
+        (set, period_us)
+    }
+
+    /// Lay the input messages' schedules out anew: message k (by identifier) first sends at
+    /// `k * stagger_s` [s], modulo its cycle time (1 ms by default: on tvgw's network wheel
+    /// speeds, steering and IMU at 0, 1 and 2 ms of each period). Before any frame was sent;
+    /// [`SensorBus::delay_schedule`] after it adds to it.
+    pub fn stagger_schedule(&mut self, stagger_s: f64) {
+        for (k, s) in self.tx.iter_mut().enumerate() {
+            s.next_s = (k as f64 * stagger_s) % s.period_s;
+        }
     }
 
     /// Start every message's schedule `delay_s` [s] later: the sensors' phase against the
@@ -401,6 +436,39 @@ mod tests {
         let mut vals = vec![0.0; net.messages[b.message].signals.len()];
         net.messages[b.message].decode(f.data(), &mut vals).unwrap();
         assert!((b.to_si(vals[b.signal]) - 0.2).abs() < 0.01f64.to_radians());
+    }
+
+    /// [ms] when each of the three 5 ms messages first sends.
+    fn first_sends_ms(bus: &mut SensorBus, net: &Network) -> Vec<(String, u64)> {
+        let mut out = Vec::new();
+        let mut first = std::collections::BTreeMap::new();
+        for k in 0..10u64 {
+            out.clear();
+            bus.poll(k as f64 * 0.001, &Readings::default(), &mut out);
+            for (_, f) in &out {
+                let m = &net.messages[net.message_index(f.raw_id(), false).unwrap()];
+                if m.cycle_time_ms == Some(5) {
+                    first.entry(m.name.clone()).or_insert(k);
+                }
+            }
+        }
+        first.into_iter().collect()
+    }
+
+    #[test]
+    fn the_schedule_staggers_and_delays_by_identifier_modulo_the_period() {
+        let (net, _, mut default_bus) = bus();
+        let ms = |v: &[(&str, u64)]| -> Vec<(String, u64)> {
+            v.iter().map(|(n, t)| (n.to_string(), *t)).collect()
+        };
+        let default = ms(&[("IMU", 2), ("STEERING", 1), ("WHEEL_SPEEDS", 0)]);
+        assert_eq!(first_sends_ms(&mut default_bus, &net), default);
+        let (_, _, mut spread) = bus();
+        spread.stagger_schedule(0.003);
+        spread.delay_schedule(0.002);
+        // 0, 3, 6 ms modulo 5, then 2 ms later: the set spreads over 3 ms of the period.
+        let want = ms(&[("IMU", 3), ("STEERING", 5), ("WHEEL_SPEEDS", 2)]);
+        assert_eq!(first_sends_ms(&mut spread, &net), want);
     }
 
     #[test]

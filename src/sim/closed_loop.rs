@@ -14,12 +14,16 @@ use super::plant::{Plant, Truth};
 use super::road::FrictionEcu;
 use super::scenario::{Course, LaneScore, Scenario};
 use super::sensors::{DriverControls, Sensors};
+pub use super::summary::Summary;
 use super::trace::{GatewayStatus, TraceRow};
 use super::PlantParams;
 use crate::can::map::SignalMap;
 use crate::can::{CanFrame, Network};
 use crate::control::Mode;
-use crate::gateway::{Bus, CoreParams, Gateway, GatewayError, Trigger, TriggerMode, TxFrames};
+use crate::gateway::{
+    phase_spread_us, phases_complete_a_set, Bus, CoreParams, Gateway, GatewayError, Trigger,
+    TriggerMode, TxFrames,
+};
 use crate::vehicle::{VehicleParams, G};
 
 /// [s] the controller's cycle (paper Table 4: Ts = 5 ms).
@@ -130,6 +134,34 @@ impl SimVehicle {
     pub fn with_sensor_delay(mut self, delay_s: f64) -> Self {
         self.bus.delay_schedule(delay_s);
         self
+    }
+
+    /// The same vehicle with its sensor messages' schedules laid out anew: message k (by
+    /// identifier) first sends at `delay_s + k * stagger_s` [s], `k * stagger_s` modulo its
+    /// cycle time ([`SensorBus::stagger_schedule`], [`SensorBus::delay_schedule`]).
+    pub fn with_sensor_phase(mut self, delay_s: f64, stagger_s: f64) -> Self {
+        self.bus.stagger_schedule(stagger_s);
+        self.bus.delay_schedule(delay_s);
+        self
+    }
+
+    /// A warning when the sensor set's phases spread over more than half a control period:
+    /// a data-triggered gateway then never completes the set and runs every cycle on the
+    /// deadline (`gateway::trigger`); `None` when they can complete it.
+    pub fn sensor_set_spread_warning(&self) -> Option<String> {
+        let (set, period_us) = self.bus.sensor_set_phases();
+        let phases: Vec<u64> = set.iter().map(|&(_, t)| t).collect();
+        if phases_complete_a_set(&phases, period_us) {
+            return None;
+        }
+        let names: Vec<&str> = set.iter().map(|&(n, _)| n).collect();
+        Some(format!(
+            "the sensor set's phases ({}) spread over {:.2} ms, more than half the {:.2} ms \
+             period: a data-triggered cycle never completes the set and runs on the deadline",
+            names.join(", "),
+            phase_spread_us(&phases, period_us) as f64 / 1000.0,
+            period_us as f64 / 1000.0
+        ))
     }
 
     /// The fault injector and its counters, when faults were given.
@@ -280,137 +312,6 @@ pub fn reference_yaw_rate(v: &VehicleParams, u_mps: f64, delta_rad: f64, mu: f64
     r.clamp(-lim, lim)
 }
 
-/// The figures of one run (the one-line summary and the paper table).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Summary {
-    /// [rad] largest |beta|.
-    pub peak_abs_beta_rad: f64,
-    /// [-] largest rho2_max (true forces and capacity).
-    pub peak_rho2_max: f64,
-    /// [rad/s] RMS of r - r_d over the run.
-    pub rms_yaw_err_radps: f64,
-    /// [rad/s] RMS of r - r_d over the last 3 s (after the transient).
-    pub rms_yaw_err_settled_radps: f64,
-    /// [rad/s] largest |r - r_d|.
-    pub peak_yaw_err_radps: f64,
-    /// [%] largest excess of r over r_d in r_d's direction, relative to the peak |r_d|.
-    pub overshoot_pct: f64,
-    /// [rad/s] largest |r_d|.
-    pub peak_abs_yaw_ref_radps: f64,
-    /// [s] rise time: from r_d first exceeding 10 % of its peak to r first reaching 90 % of
-    /// r_d (NaN when it never does). For a step steer, the yaw response's t90.
-    pub rise_time_s: f64,
-    /// [s] time with rho2_max >= 0.95: some tire at (or sliding past) its friction limit.
-    pub time_saturated_s: f64,
-    /// [m/s] speed at the end.
-    pub final_speed_mps: f64,
-    /// The cones (scenarios with a course only).
-    pub lanes: Option<LaneScore>,
-}
-
-impl Summary {
-    /// The figures of a logged run; `lanes` for scenarios with cones.
-    pub fn of(rows: &[TraceRow], lanes: Option<LaneScore>) -> Summary {
-        let mut s = Summary {
-            lanes,
-            ..Summary::default()
-        };
-        let t_end = rows.last().map_or(0.0, |r| r.t_s);
-        let (mut sq, mut n, mut sq_late, mut n_late) = (0.0, 0usize, 0.0, 0usize);
-        let mut excess: f64 = 0.0;
-        let dt = if rows.len() > 1 {
-            rows[1].t_s - rows[0].t_s
-        } else {
-            0.0
-        };
-        for r in rows {
-            let t = &r.truth;
-            s.peak_abs_beta_rad = s.peak_abs_beta_rad.max(t.beta_rad.abs());
-            s.peak_rho2_max = s.peak_rho2_max.max(t.rho2_max());
-            if t.rho2_max() >= 0.95 {
-                s.time_saturated_s += dt;
-            }
-            let rd = r.yaw_rate_ref_radps;
-            if !rd.is_finite() {
-                continue;
-            }
-            let e = t.r_radps - rd;
-            sq += e * e;
-            n += 1;
-            if r.t_s >= t_end - 3.0 {
-                sq_late += e * e;
-                n_late += 1;
-            }
-            s.peak_yaw_err_radps = s.peak_yaw_err_radps.max(e.abs());
-            s.peak_abs_yaw_ref_radps = s.peak_abs_yaw_ref_radps.max(rd.abs());
-            if rd.abs() > 1e-3 {
-                excess = excess.max(t.r_radps * rd.signum() - rd.abs());
-            }
-        }
-        s.rms_yaw_err_radps = if n > 0 { (sq / n as f64).sqrt() } else { 0.0 };
-        s.rms_yaw_err_settled_radps = if n_late > 0 {
-            (sq_late / n_late as f64).sqrt()
-        } else {
-            0.0
-        };
-        s.overshoot_pct = if s.peak_abs_yaw_ref_radps > 1e-3 {
-            100.0 * excess / s.peak_abs_yaw_ref_radps
-        } else {
-            0.0
-        };
-        s.final_speed_mps = rows.last().map_or(0.0, |r| r.truth.u_mps);
-        s.rise_time_s = f64::NAN;
-        let peak = s.peak_abs_yaw_ref_radps;
-        if peak > 1e-3 {
-            let start = rows
-                .iter()
-                .find(|r| r.yaw_rate_ref_radps.abs() > 0.1 * peak)
-                .map(|r| r.t_s);
-            if let Some(t0) = start {
-                s.rise_time_s = rows
-                    .iter()
-                    .filter(|r| r.t_s >= t0 && r.yaw_rate_ref_radps.abs() > 0.1 * peak)
-                    .find(|r| {
-                        r.truth.r_radps * r.yaw_rate_ref_radps.signum()
-                            >= 0.9 * r.yaw_rate_ref_radps.abs()
-                    })
-                    .map_or(f64::NAN, |r| r.t_s - t0);
-            }
-        }
-        s
-    }
-
-    /// One line for a terminal.
-    pub fn line(&self) -> String {
-        let lanes = match &self.lanes {
-            None => String::new(),
-            Some(l) if l.in_lanes() => ", in lanes".into(),
-            Some(l) if !l.reached_end => ", did not reach the last gate".into(),
-            Some(l) => format!(
-                ", left the lanes (first in section {} at {:.2} s, worst {:.2} m out)",
-                l.first_violation.map_or(0, |v| v.1),
-                l.first_violation.map_or(0.0, |v| v.0),
-                l.worst_excursion_m
-            ),
-        };
-        format!(
-            "peak |beta| {:.2} deg, peak rho2_max {:.3}, RMS yaw-rate error {:.2} deg/s \
-             (peak {:.2}, overshoot {:.1} %, t90 {}), {:.2} s saturated{lanes}",
-            self.peak_abs_beta_rad.to_degrees(),
-            self.peak_rho2_max,
-            self.rms_yaw_err_radps.to_degrees(),
-            self.peak_yaw_err_radps.to_degrees(),
-            self.overshoot_pct,
-            if self.rise_time_s.is_finite() {
-                format!("{:.2} s", self.rise_time_s)
-            } else {
-                "-".into()
-            },
-            self.time_saturated_s,
-        )
-    }
-}
-
 /// A finished run.
 #[derive(Clone, Debug)]
 pub struct RunResult {
@@ -424,10 +325,22 @@ pub struct RunResult {
     pub course: Option<Course>,
     /// Gateway cycles run, and of them those the completed sensor set triggered.
     pub cycles: (u64, u64),
+    /// [us] the longest time between two gateway cycles.
+    pub max_cycle_gap_us: u64,
+    /// Deadline cycles the data trigger could not run: the sensor set spread over more than
+    /// half a period (`Counters::set_spread_wide`).
+    pub set_spread_wide: u64,
 }
 
 /// Drive `vehicle` with `gw` for the scenario's duration, on the gateway's trigger mode
 /// ([`Gateway::set_trigger_mode`]); log every 5 ms.
+///
+/// Data-triggered, a cycle falls due at a plant step (the frame that completes the sensor
+/// set) or between two: the fallback deadline 1.25 periods after a data cycle, the end of the
+/// shortest gap. One due between two steps runs at its own time, as the daemon runs it (no
+/// frame arrives in between: the sensors send at plant steps), and its frames reach the motors
+/// at the next step, as the real-time vehicle takes them; rounded up to the step, the fallback
+/// would let a gap reach 7 ms where the daemon's is at most 6.25 ms.
 pub fn run(vehicle: SimVehicle, gw: &mut Gateway) -> RunResult {
     run_with(vehicle, gw, |_| {})
 }
@@ -447,8 +360,19 @@ pub fn run_with(
     let mut tx = TxFrames::default();
     let data = gw.trigger_mode() == TriggerMode::Data;
     let mut last = None;
+    // The frames of a cycle run between two plant steps, for the next step.
+    let mut between: Vec<BusFrame> = Vec::with_capacity(8);
+    let (mut last_cycle_us, mut max_cycle_gap_us) = (None::<u64>, 0);
+    let mut gap = |t_us: u64| {
+        if let Some(t0) = last_cycle_us.replace(t_us) {
+            max_cycle_gap_us = max_cycle_gap_us.max(t_us - t0);
+        }
+    };
     for n in 0..=steps {
         let t_us = vehicle.time_us();
+        for (bus, f) in between.drain(..) {
+            vehicle.on_frame(bus, &f);
+        }
         rx.clear();
         vehicle.emit(&mut rx);
         for (bus, f) in &rx {
@@ -462,6 +386,7 @@ pub fn run_with(
         };
         if let Some(trigger) = trigger {
             let report = gw.cycle_by(trigger, t_us, 0, &mut tx);
+            gap(t_us);
             after_cycle(gw);
             for (bus, f) in tx.iter() {
                 vehicle.on_frame(bus, f);
@@ -472,6 +397,17 @@ pub fn run_with(
             rows.push(vehicle.trace_row(&GatewayStatus::of(r)));
         }
         if n < steps {
+            let next_us = ((vehicle.time_s() + h) * 1e6).round() as u64;
+            let wake_us = if data { gw.wake_us(t_us) } else { next_us };
+            if (t_us + 1..next_us).contains(&wake_us) {
+                if let Some(trigger) = gw.due(wake_us) {
+                    let report = gw.cycle_by(trigger, wake_us, 0, &mut tx);
+                    gap(wake_us);
+                    after_cycle(gw);
+                    between.extend(tx.iter().map(|(bus, f)| (bus, *f)));
+                    last = Some(report);
+                }
+            }
             vehicle.advance();
         }
     }
@@ -482,66 +418,14 @@ pub fn run_with(
         bus: vehicle.bus_counters(),
         course: vehicle.scenario.course.clone(),
         cycles: (gw.counters().cycles, gw.counters().data_triggered),
+        max_cycle_gap_us,
+        set_spread_wide: gw.counters().set_spread_wide,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn row(t: f64, r: f64, r_ref: f64, rho2: f64) -> TraceRow {
-        let mut truth = Truth {
-            r_radps: r,
-            u_mps: 20.0,
-            v_mps: -0.5,
-            ..Truth::default()
-        };
-        truth.rho2 = [rho2, 0.0, 0.0, 0.0];
-        truth.beta_rad = truth.v_mps.atan2(truth.u_mps);
-        TraceRow {
-            t_s: t,
-            truth,
-            yaw_rate_ref_radps: r_ref,
-            ..TraceRow::default()
-        }
-    }
-
-    #[test]
-    fn summary_figures_of_a_known_response() {
-        // Reference steps to 0.2 rad/s at 1 s; the yaw rate ramps to 0.22 by 1.5 s, then
-        // settles on the reference; the tire is saturated for 0.1 s.
-        let rows: Vec<TraceRow> = (0..=1200)
-            .map(|k| {
-                let t = k as f64 * 0.005;
-                let rd = if t >= 1.0 { 0.2 } else { 0.0 };
-                let r = if t < 1.0 {
-                    0.0
-                } else if t < 1.5 {
-                    0.22 * (t - 1.0) / 0.5
-                } else if t < 2.0 {
-                    0.22
-                } else {
-                    0.2
-                };
-                let rho2 = if (1.5..1.6).contains(&t) { 0.97 } else { 0.5 };
-                row(t, r, rd, rho2)
-            })
-            .collect();
-        let s = Summary::of(&rows, None);
-        assert!((s.overshoot_pct - 10.0).abs() < 1e-9, "{}", s.overshoot_pct);
-        assert!((s.peak_yaw_err_radps - 0.2).abs() < 0.01);
-        // 90 % of 0.2 = 0.18 is reached at 1 + 0.5 * 0.18 / 0.22 = 1.409 s.
-        assert!((s.rise_time_s - 0.41).abs() < 0.006, "{}", s.rise_time_s);
-        assert!(
-            (s.time_saturated_s - 0.1).abs() < 0.006,
-            "{}",
-            s.time_saturated_s
-        );
-        assert!(s.rms_yaw_err_settled_radps < 1e-12);
-        assert!((s.peak_abs_beta_rad - 0.025).abs() < 1e-3);
-        assert_eq!(s.peak_rho2_max, 0.97);
-        assert!(s.line().contains("overshoot 10.0 %"), "{}", s.line());
-    }
 
     #[test]
     fn reference_is_eq_18_limited_by_friction() {
