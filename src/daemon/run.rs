@@ -129,8 +129,8 @@ pub fn run_buses(
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
     gateway.set_trigger_mode(params.trigger);
-    // Data-triggered, the receive tasks (the I/O thread) are on the path to the cycle: real-time too, one
-    // step below the cycle thread (which preempts them).
+    // Data-triggered, the receive tasks (the I/O thread) are on the path to the cycle:
+    // real-time too, one step below the cycle thread (which preempts them).
     let rx_priority = match params.trigger {
         TriggerMode::Data => params
             .rt_priority
