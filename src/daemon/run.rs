@@ -129,23 +129,18 @@ pub fn run_buses(
         params.period_us = u32::try_from(period_us).unwrap_or(u32::MAX);
     }
     gateway.set_trigger_mode(params.trigger);
-    // Data-triggered, the receive tasks (the I/O thread) are on the path to the cycle:
-    // real-time too, one step below the cycle thread (which preempts them).
-    let rx_priority = match params.trigger {
-        TriggerMode::Data => params
-            .rt_priority
-            .saturating_sub(1)
-            .max(1)
-            .min(params.rt_priority),
-        TriggerMode::Deadline => 0,
-    };
-    let rx = RxLoop::spawn_buses_at(
-        "tvgw-rx",
-        buses.clone(),
-        tb,
-        params.rx_queue_frames,
-        rx_priority,
-    )?;
+    // Data-triggered, the receive tasks are on the path to the cycle: their thread (the
+    // process's I/O thread) real-time too, one step below the cycle thread (which preempts
+    // it). Where the cycle waits on the receive side, a receiver under normal scheduling
+    // waits for whatever ordinary task the frame's arrival interrupted (on a shared CPU the
+    // sender itself, until it sleeps again): hundreds of microseconds now and then.
+    let io_priority = params.rt_priority.saturating_sub(1).max(1);
+    if params.trigger == TriggerMode::Data && params.rt_priority > 0 {
+        if let Err(e) = io::set_fifo(io_priority) {
+            tracing::warn!("cannot set SCHED_FIFO {io_priority} on the I/O thread ({e})");
+        }
+    }
+    let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let (tasks, stats) = Tasks::start(&opts, &heartbeat)?;
     let cx = CycleCtx {

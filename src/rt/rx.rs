@@ -66,27 +66,6 @@ impl RxLoop {
         tb: Timebase,
         capacity: usize,
     ) -> io::Result<RxLoop> {
-        Self::spawn_buses_at(name, buses, tb, capacity, 0)
-    }
-
-    /// [`RxLoop::spawn_buses`] with the I/O runtime's thread, which runs the receive tasks,
-    /// at SCHED_FIFO `priority` (0: left as it is; a refusal is logged and it runs on
-    /// normally). Where the cycle waits on the receive side (the data-triggered cycle), a
-    /// receiver under normal scheduling waits for whatever ordinary task the frame's arrival
-    /// interrupted (on a shared CPU the sender itself, until it sleeps again): hundreds of
-    /// microseconds now and then.
-    pub fn spawn_buses_at(
-        name: &str,
-        buses: Vec<Arc<dyn Transport>>,
-        tb: Timebase,
-        capacity: usize,
-        priority: u8,
-    ) -> io::Result<RxLoop> {
-        if priority > 0 {
-            if let Err(e) = super::io::set_fifo(priority) {
-                tracing::warn!("{name}: cannot set SCHED_FIFO {priority} on the I/O thread ({e})");
-            }
-        }
         let rt = super::io::handle()?;
         let (tx, queue) = sync_channel(capacity.max(1));
         let dropped = Arc::new(AtomicU64::new(0));

@@ -32,7 +32,7 @@ pub const JITTER_P99_US: u64 = 50;
 /// - the data-triggered test, in every run of the whole suite (218, 248, 298 us in 3 of 3;
 ///   p99 17-18 us): its cycle waits on the receive thread, which ran under normal
 ///   scheduling. With the receive threads at SCHED_FIFO one below the cycle thread
-///   (`RxLoop::spawn_buses_at`): 94, 17 and 102 us in 3 runs of the suite, 17-58 us in 6
+///   (since the tokio I/O runtime: its thread, `daemon::run_buses`): 94, 17 and 102 us in 3 runs of the suite, 17-58 us in 6
 ///   runs of the test alone; the ~100 us left is the first data-triggered cycle of the run;
 /// - single outliers in fixed-deadline tests: 138, 149 and 199 us in 3 of 22 tests of one
 ///   run (none in the next), 118-147 us in 3 of the 42 such tests of 3 later runs (the first fault
