@@ -191,11 +191,12 @@ impl Guard {
         }
 
         for x in t.iter_mut() {
-            let c = x.clamp(-lim.max_torque_nm, lim.max_torque_nm);
-            if (c - *x).abs() > EPS_NM {
+            // Past the limit by EPS_NM at most is the corrections' rounding, not a violation
+            // (an exact bound: `torque_limit_boundary_sweep` tests it to the last bit).
+            if x.abs() > lim.max_torque_nm + EPS_NM {
                 v |= violation::TORQUE;
             }
-            *x = c;
+            *x = x.clamp(-lim.max_torque_nm, lim.max_torque_nm);
         }
 
         if self.rate_limit(&mut t, dt_s) {
@@ -347,9 +348,16 @@ mod tests {
         let l = lim();
         for wheel in 0..4 {
             for sign in [1.0, -1.0] {
-                for (k, ok) in [(1.0 - 1e-6, true), (1.0 + 1e-3, false)] {
+                let at = l.max_torque_nm + EPS_NM;
+                let cases = [
+                    (l.max_torque_nm, true),
+                    (at, true),
+                    (at.next_up(), false),
+                    (l.max_torque_nm * (1.0 + 1e-3), false),
+                ];
+                for (x, ok) in cases {
                     let mut t = [0.0; 4];
-                    t[wheel] = sign * k * l.max_torque_nm;
+                    t[wheel] = sign * x;
                     // Balance left/right and sum so only the torque limit can bind.
                     let partner = match wheel {
                         0 => 2,
@@ -363,7 +371,7 @@ mod tests {
                         ..l.clone()
                     });
                     let r = g.apply(t, 0.0, 50.0, DT);
-                    assert_eq!(r.violations & violation::TORQUE == 0, ok, "w{wheel} k{k}");
+                    assert_eq!(r.violations & violation::TORQUE == 0, ok, "w{wheel} {x}");
                     assert!(r.torque_nm.iter().all(|x| x.abs() <= l.max_torque_nm));
                 }
             }
