@@ -17,6 +17,7 @@
 use tvgw::can::map::sensor_group;
 use tvgw::can::Bus;
 use tvgw::control::Inputs;
+use tvgw::safety::guard::GuardCounters;
 use tvgw::safety::plausibility::{self, group, Findings};
 use tvgw::safety::rx::{FrameCheck, RxCheck, RxExpect};
 use tvgw::safety::state::{Conditions, StateMachine};
@@ -584,6 +585,40 @@ fn output_guard_limits() {
             boundary(&what, step, [true, true, false], |d| {
                 sent(&g, [d; 4], 4.0 * d, 0.0, dt) == [d; 4]
             });
+        }
+    }
+}
+
+/// Each intervention is counted once per cycle in its own counter (the guard's counters per
+/// kind, reported with the gateway's): a proposal that breaks one limit bumps that counter
+/// alone, by one.
+#[test]
+fn output_guard_counts_each_intervention_in_its_own_counter() {
+    for (name, p) in tables() {
+        let (max, tol) = (p.max_torque_nm, p.sum_tolerance_nm);
+        let split = |d: f64| [d / 4.0, -d / 4.0, d / 4.0, -d / 4.0];
+        let lr = p.lr_diff_limit_nm(0.0);
+        let step = 2.0 * p.max_torque_rate_nmps * 0.005;
+        let rest = guard_at(&p, [0.0; 4], 0.0);
+        let at_lr = guard_at(&p, split(lr), 0.0);
+        let at_max = guard_at(&p, [max, max, -max, -max], 0.0);
+        let past_max = [max + 1.0, max + 1.0, -max - 1.0, -max - 1.0];
+        let (nan, past_lr) = ([f64::NAN, 0.0, 0.0, 0.0], split(lr + 4.0));
+        // (what, the guard, the proposal, its sum target, the counter it bumps)
+        type Bump = fn(&mut GuardCounters);
+        let cases: [(&str, &Guard, [f64; 4], f64, Bump); 5] = [
+            ("non-finite", &rest, nan, 0.0, |c| c.nonfinite += 1),
+            ("sum", &rest, [tol; 4], 0.0, |c| c.sum += 1),
+            ("left/right", &at_lr, past_lr, 0.0, |c| c.lr_diff += 1),
+            ("torque", &at_max, past_max, 0.0, |c| c.torque += 1),
+            ("rate", &rest, [step; 4], 4.0 * step, |c| c.rate += 1),
+        ];
+        for (what, g, proposal, target, bump) in cases {
+            let mut g = g.clone();
+            let mut want = *g.counters();
+            bump(&mut want);
+            g.apply(proposal, target, 0.0, 0.005);
+            assert_eq!(*g.counters(), want, "{name}: {what}");
         }
     }
 }
