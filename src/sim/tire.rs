@@ -382,8 +382,9 @@ impl TireAtLoad {
             return (self.kx * kappa, self.ky * tan_alpha);
         }
         let inv_s = 1.0 / s;
-        let fx = self.dx * shape.x.eval(s) * sx * inv_s;
-        let fy = self.dy * shape.y.eval(s) * sy * inv_s;
+        let (gx, gy) = shape.eval(s);
+        let fx = self.dx * gx * sx * inv_s;
+        let fy = self.dy * gy * sy * inv_s;
         (fx, fy)
     }
 
