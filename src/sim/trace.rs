@@ -3,7 +3,7 @@
 
 use std::io::{self, Write};
 
-use super::fixed::push_fixed;
+use super::fixed::{push_fixed, push_uint};
 
 use super::plant::Truth;
 use crate::can::map::Output;
@@ -155,7 +155,11 @@ pub fn write_trace<W: Write>(mut w: W, rows: &[TraceRow]) -> io::Result<()> {
         for v in t.kappa {
             put(v, 6);
         }
-        writeln!(line, ",{},{}", r.state, r.faults)?;
+        line.push(b',');
+        push_uint(&mut line, r.state.into());
+        line.push(b',');
+        push_uint(&mut line, r.faults.into());
+        line.push(b'\n');
         w.write_all(&line)?;
     }
     w.flush()
