@@ -259,32 +259,49 @@ impl Plant {
         let vmin = self.params.min_slip_speed_mps;
         let inv_sigma = 1.0 / self.params.relaxation_length_m;
         let mut e = Eval::default();
-        let (mut fxb_sum, mut fyb_sum, mut mz) = (0.0, 0.0, 0.0);
+        // Lane-wise over the four wheels in three passes (kinematics, tire forces, derivatives)
+        // rather than one wheel after another, so that the compiler can run two wheels per
+        // vector instruction in the first and the last; each wheel's operations and their
+        // order are those of one wheel at a time, so the results are the same bit for bit.
+        let si = [sd, sd, 0.0, 0.0];
+        let ci = [cd, cd, 1.0, 1.0];
+        let (mut vxw, mut vyw) = ([0.0; 4], [0.0; 4]);
+        let (mut denom, mut inv_denom) = ([0.0; 4], [0.0; 4]);
+        let mut tan_kin = [0.0; 4];
         for i in 0..4 {
-            let (si, ci) = if i < 2 { (sd, cd) } else { (0.0, 1.0) };
             let vx = u - r * self.pos_y[i];
             let vy = v + r * self.pos_x[i];
-            let vxw = vx * ci + vy * si;
-            let vyw = -vx * si + vy * ci;
-            let denom = vxw.abs().max(vmin);
-            let inv_denom = 1.0 / denom;
-            let omega = s[OMEGA + i];
-            let kappa = (omega * self.wheel_radius - vxw) * inv_denom;
-            let tan_kin = -vyw * inv_denom;
-            let tan_a = s[SLIP + i];
-            let (fx, fy) = self.tires[i].forces_with(&self.shape, kappa, tan_a);
-            let fxb = fx * ci - fy * si;
-            let fyb = fx * si + fy * ci;
-            fxb_sum += fxb;
-            fyb_sum += fyb;
-            mz += self.pos_x[i] * fyb - self.pos_y[i] * fxb;
-            let torque = s[TORQUE + i];
-            ds[OMEGA + i] = (torque - fx * self.wheel_radius) / self.wheel_inertia;
-            ds[SLIP + i] = denom * inv_sigma * (tan_kin - tan_a);
-            ds[TORQUE + i] = self.motor.torque_rate(torque, cmd[i], omega);
-            e.fx[i] = fx;
-            e.fy[i] = fy;
-            e.kappa[i] = kappa;
+            vxw[i] = vx * ci[i] + vy * si[i];
+            vyw[i] = -vx * si[i] + vy * ci[i];
+        }
+        for i in 0..4 {
+            denom[i] = vxw[i].abs().max(vmin);
+            inv_denom[i] = 1.0 / denom[i];
+        }
+        for i in 0..4 {
+            e.kappa[i] = (s[OMEGA + i] * self.wheel_radius - vxw[i]) * inv_denom[i];
+            tan_kin[i] = -vyw[i] * inv_denom[i];
+        }
+        for i in 0..4 {
+            (e.fx[i], e.fy[i]) = self.tires[i].forces_with(&self.shape, e.kappa[i], s[SLIP + i]);
+        }
+        let (mut fxb, mut fyb) = ([0.0; 4], [0.0; 4]);
+        for i in 0..4 {
+            fxb[i] = e.fx[i] * ci[i] - e.fy[i] * si[i];
+            fyb[i] = e.fx[i] * si[i] + e.fy[i] * ci[i];
+        }
+        let (mut fxb_sum, mut fyb_sum, mut mz) = (0.0, 0.0, 0.0);
+        for i in 0..4 {
+            fxb_sum += fxb[i];
+            fyb_sum += fyb[i];
+            mz += self.pos_x[i] * fyb[i] - self.pos_y[i] * fxb[i];
+        }
+        for i in 0..4 {
+            ds[OMEGA + i] = (s[TORQUE + i] - e.fx[i] * self.wheel_radius) / self.wheel_inertia;
+            ds[SLIP + i] = denom[i] * inv_sigma * (tan_kin[i] - s[SLIP + i]);
+        }
+        for i in 0..4 {
+            ds[TORQUE + i] = self.motor.torque_rate(s[TORQUE + i], cmd[i], s[OMEGA + i]);
         }
         let ax = (fxb_sum - self.resistance_n(u)) / self.mass;
         let ay = fyb_sum / self.mass;
