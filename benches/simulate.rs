@@ -148,7 +148,7 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-type Case<'a> = (&'a str, bool, Box<dyn Fn() -> f64 + 'a>);
+type Case<'a> = (String, bool, Box<dyn Fn() -> f64 + 'a>);
 
 fn main() {
     let cfg = Config::embedded();
@@ -158,64 +158,38 @@ fn main() {
     let trace =
         std::env::temp_dir().join(format!("tvgw-bench-simulate-{}.csv", std::process::id()));
     let trace_arg = trace.to_string_lossy().into_owned();
-    let cases: Vec<Case> = vec![
-        (
-            "plant, today's stepping",
+    let (cfg, net, map, trace_arg) = (&cfg, &net, &map, trace_arg.as_str());
+    let with_trace = ["--trace", trace_arg];
+    let mut cases: Vec<Case> = Vec::new();
+    for (hold, inputs) in [(1, "inputs every step"), (5, "5 ms inputs")] {
+        cases.push((
+            format!("plant, {inputs}, today's"),
             false,
-            Box::new(|| TodaysStepping::run(&cfg, 1, &mut |_| {})),
-        ),
-        (
-            "plant, now",
+            Box::new(move || TodaysStepping::run(cfg, hold, &mut |_| {})),
+        ));
+        cases.push((
+            format!("plant, {inputs}, now"),
             false,
-            Box::new(|| Now::run(&cfg, 1, &mut |_| {})),
-        ),
-        (
-            "plant 5 ms inputs, today's",
+            Box::new(move || Now::run(cfg, hold, &mut |_| {})),
+        ));
+    }
+    for mode in Mode::ALL {
+        cases.push((
+            format!("dlc loop, {}", mode.name()),
             false,
-            Box::new(|| TodaysStepping::run(&cfg, 5, &mut |_| {})),
-        ),
-        (
-            "plant 5 ms inputs, now",
-            false,
-            Box::new(|| Now::run(&cfg, 5, &mut |_| {})),
-        ),
-        (
-            "dlc loop, off",
-            false,
-            Box::new(|| dlc_loop(&cfg, &net, &map, Mode::Off)),
-        ),
-        (
-            "dlc loop, nonpredictive",
-            false,
-            Box::new(|| dlc_loop(&cfg, &net, &map, Mode::Nonpredictive)),
-        ),
-        (
-            "dlc loop, mpc",
-            false,
-            Box::new(|| dlc_loop(&cfg, &net, &map, Mode::Mpc)),
-        ),
-        (
-            "dlc loop, mpc-coupled",
-            false,
-            Box::new(|| dlc_loop(&cfg, &net, &map, Mode::MpcCoupled)),
-        ),
-        (
-            "process: simulate dlc",
+            Box::new(move || dlc_loop(cfg, net, map, mode)),
+        ));
+    }
+    for args in [&[][..], &with_trace[..]] {
+        cases.push((
+            format!("process: simulate dlc {}", args.first().unwrap_or(&"")),
             true,
-            Box::new(|| {
-                process(&[]);
+            Box::new(move || {
+                process(args);
                 dlc_s
             }),
-        ),
-        (
-            "process: simulate dlc --trace",
-            true,
-            Box::new(|| {
-                process(&["--trace", &trace_arg]);
-                dlc_s
-            }),
-        ),
-    ];
+        ));
+    }
     // `cargo bench` passes --bench; `cargo test --all-targets` does not: then one round, as a
     // smoke test that the bench still runs.
     let rounds = if std::env::args().any(|a| a == "--bench") {
@@ -259,7 +233,7 @@ fn main() {
         med_cpu.push(c);
         med_wall.push(w);
         println!(
-            "  {name:30} cpu {:7.2} ms = {:6.0}x real time | wall {:7.2} ms = {:6.0}x",
+            "  {name:34} cpu {:7.2} ms = {:6.0}x real time | wall {:7.2} ms = {:6.0}x",
             c * 1e3,
             sim_s[k] / c,
             w * 1e3,
@@ -267,7 +241,7 @@ fn main() {
         );
     }
     let same = |hold| {
-        if same_bits(&cfg, hold) {
+        if same_bits(cfg, hold) {
             "same"
         } else {
             "DIFFERENT"
