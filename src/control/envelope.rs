@@ -57,6 +57,40 @@ const STRAIGHT_R_RADPS: f64 = 0.03;
 const STRAIGHT_DELTA_RAD: f64 = 0.0035;
 /// [s] time constant of the straight-ahead bias learning.
 const BIAS_LEARN_S: f64 = 0.5;
+/// [s] time constants of the steady-turn check's two low-passes: the car is steady when
+/// every signal's fast and slow averages agree (their difference is about the signal's rate
+/// times the difference of the two).
+const STEADY_FAST_S: f64 = 0.2;
+/// See [`STEADY_FAST_S`].
+const STEADY_SLOW_S: f64 = 1.0;
+/// [rad/s], [m/s2], [rad], [rad] how far the fast and slow averages of the yaw rate, the
+/// lateral acceleration, the road-wheel angle and the estimator's sideslip may differ in a
+/// steady turn (0.5 deg/s, 0.2 m/s2, 0.05 deg, 0.1 deg: rates of about 0.6 deg/s2,
+/// 0.25 m/s3, 0.06 deg/s and 0.12 deg/s).
+const STEADY_R_RADPS: f64 = 0.0087;
+/// See [`STEADY_R_RADPS`].
+const STEADY_AY_MPS2: f64 = 0.2;
+/// See [`STEADY_R_RADPS`].
+const STEADY_DELTA_RAD: f64 = 0.00087;
+/// See [`STEADY_R_RADPS`].
+const STEADY_BETA_RAD: f64 = 0.00175;
+/// [m/s2] and the forward speed steady (|du/dt| below this).
+const STEADY_DU_MPS2: f64 = 0.3;
+/// [s] how long the turn must have been steady before its sideslip rate is taken for the
+/// sensors' offset.
+const STEADY_HOLD_S: f64 = 0.5;
+/// [s] time constant of the steady-turn offset learning.
+const TURN_LEARN_S: f64 = 1.0;
+/// [s] time constant of the pull towards the estimator's sideslip in a steady turn (the
+/// washout's own, `envelope_washout_s`, elsewhere): the kinematic integral carries no
+/// information there, and what it drifted by before the offset was learnt goes.
+const STEADY_PULL_S: f64 = 1.5;
+/// [rad/s], [m/s2] the largest yaw-rate and lateral-acceleration offsets the learnt rate
+/// offset may stand for (1.5x a healthy IMU's 1 deg/s and 0.3 m/s2): what a slow slide
+/// could still make of it in a steady-looking turn stays within this.
+const MAX_R_BIAS_RADPS: f64 = 0.026;
+/// See [`MAX_R_BIAS_RADPS`].
+const MAX_AY_BIAS_MPS2: f64 = 0.45;
 
 /// The envelope's state: the kinematic sideslip.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -66,10 +100,54 @@ pub struct Envelope {
     /// [rad/s] the sideslip rate, low-passed (what the washout decision reads: a bias is
     /// steady, the sensors' noise is not).
     rate_lp_radps: f64,
-    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight.
+    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight or
+    /// turns steadily.
     rate_bias_radps: f64,
+    /// The steady-turn check.
+    steady: Steady,
     /// What the last cycle did.
     last: EnvelopeReport,
+}
+
+/// Whether the car turns steadily: in a steady state the true sideslip rate is zero
+/// (a_y = u r), so what the sensors show then is their offset, in a turn as straight ahead.
+/// A slide is not steady: the sideslip grows, so the yaw rate, the lateral acceleration or
+/// the estimator's tire-model sideslip moves with it, and the driver steers against it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Steady {
+    /// Fast averages of r, a_y, delta, the estimator's beta.
+    fast: [f64; 4],
+    /// Slow averages of the same.
+    slow: [f64; 4],
+    /// [s] how long the fast and slow averages have agreed.
+    held_s: f64,
+    /// The averages have a first sample.
+    primed: bool,
+}
+
+impl Steady {
+    /// [s] how long the car has been steady, after this cycle's motion `m`.
+    fn update(&mut self, m: &Motion, dt: f64) -> f64 {
+        let x = [m.r_radps, m.ay_mps2, m.delta_rad, m.beta_est_rad];
+        if !self.primed {
+            (self.fast, self.slow, self.primed) = (x, x, true);
+        }
+        let (kf, ks) = ((dt / STEADY_FAST_S).min(1.0), (dt / STEADY_SLOW_S).min(1.0));
+        let tol = [
+            STEADY_R_RADPS,
+            STEADY_AY_MPS2,
+            STEADY_DELTA_RAD,
+            STEADY_BETA_RAD,
+        ];
+        let mut steady = m.du_dt_mps2.abs() < STEADY_DU_MPS2;
+        for i in 0..4 {
+            self.fast[i] += kf * (x[i] - self.fast[i]);
+            self.slow[i] += ks * (x[i] - self.slow[i]);
+            steady &= (self.fast[i] - self.slow[i]).abs() < tol[i];
+        }
+        self.held_s = if steady { self.held_s + dt } else { 0.0 };
+        self.held_s
+    }
 }
 
 /// What the envelope did in one cycle.
@@ -148,8 +226,10 @@ fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
 }
 
 /// The band [lower, upper] on r_d of the phase plane for the sideslip `beta` [rad] and the
-/// motion `m`, both edges (before the one-sided rule and the reach).
-fn phase_band(p: &ControllerParams, m: &Motion, beta: f64) -> (f64, f64) {
+/// motion `m`, both edges (before the one-sided rule and the reach). `offset` [rad/s] is the
+/// sensors' sideslip-rate offset: the band bounds the true beta' = a_y / u - r, and with
+/// the measured a_y and r that is their a_y / u - r less the offset.
+fn phase_band(p: &ControllerParams, m: &Motion, beta: f64, offset: f64) -> (f64, f64) {
     // The sideslip rate the tires can make, and take back, scales with the friction the
     // car has shown (plus a margin, capped at the dry road's).
     let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
@@ -162,7 +242,7 @@ fn phase_band(p: &ControllerParams, m: &Motion, beta: f64) -> (f64, f64) {
         )
     };
     let e = beta - m.beta_lin_rad;
-    let kinematic = m.ay_mps2 / m.u_mps;
+    let kinematic = m.ay_mps2 / m.u_mps - offset;
     // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
     let mut upper = kinematic + allow(e);
     let mut lower = kinematic - allow(-e);
@@ -204,12 +284,31 @@ impl Envelope {
         let straight = m.ay_mps2.abs() < STRAIGHT_AY_MPS2
             && m.r_radps.abs() < STRAIGHT_R_RADPS
             && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
+        let steady_s = self.steady.update(m, dt);
+        let steady = steady_s >= STEADY_HOLD_S;
         if straight {
             self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+        } else if steady {
+            // In a steady turn too (a long corner has no straight to learn on), bounded by
+            // what an IMU's offsets can make of the rate at this speed.
+            let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / m.u_mps.abs();
+            self.rate_bias_radps += (dt / TURN_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+            self.rate_bias_radps = self.rate_bias_radps.clamp(-max, max);
         }
         let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
         self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
-        let leak = if self.rate_lp_radps.abs() <= p.envelope_bias_rate_radps {
+        // In a turn, outside a steady state, the estimate may pull the sideslip outward
+        // (towards more slide) but not back in: a slow slide at a bias's rate, which the
+        // tire model misses at the limit (its slope is gone there), is not washed out onto
+        // the model's smaller sideslip.
+        let turn = m.ay_mps2.signum();
+        let outward = (m.beta_est_rad - self.beta_kin_rad) * turn <= 0.0;
+        let in_turn = m.ay_mps2.abs() >= STRAIGHT_AY_MPS2;
+        let leak = if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps {
+            0.0
+        } else if steady {
+            washout.max((dt / STEADY_PULL_S).min(1.0))
+        } else if outward || !in_turn {
             washout
         } else {
             0.0
@@ -218,13 +317,12 @@ impl Envelope {
         // estimator's sideslip only while the car is in a steady state.
         self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
         let beta = self.beta_kin_rad;
-        let (mut lower, mut upper) = phase_band(p, m, beta);
+        let (mut lower, mut upper) = phase_band(p, m, beta, self.rate_bias_radps);
         // In a turn, only the edge on the slide's side is kept: it holds off and takes back
         // an outward slide. The other edge would hold the yaw rate up at a_y / u - c2 while a
         // slide comes back, or ask for more yaw into the turn than the car has: the envelope
         // never adds yaw the reference did not ask for (docs/stability.md, "One-sided").
-        let turn = m.ay_mps2.signum();
-        if m.ay_mps2.abs() >= STRAIGHT_AY_MPS2 {
+        if in_turn {
             if turn > 0.0 {
                 lower = f64::NEG_INFINITY;
             } else {
@@ -407,13 +505,19 @@ mod tests {
             e.report()
         );
         assert!(e.report().active);
-        // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T.
+        // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T, and in
+        // a steady turn, with the offset learnt, onto the estimate (0).
         let mut b = Envelope::default();
         let biased = motion(0.2 + 0.3 * DEG, 4.0, 0.0, 0.0);
         for _ in 0..2000 {
             b.limit(&p, 0.2, &biased, 0.005);
         }
-        assert!((b.report().beta_rad + 0.3 * DEG).abs() < 1e-4);
+        let beta = b.report().beta_rad;
+        assert!(
+            beta <= 0.0 && beta > -0.3 * DEG * 0.5,
+            "{}",
+            beta.to_degrees()
+        );
         // Off, or below the control speed: the reference passes.
         let off = ControllerParams {
             envelope: false,
@@ -459,6 +563,88 @@ mod tests {
             t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
             "{:?}",
             t.report()
+        );
+    }
+
+    #[test]
+    fn a_steady_turns_offset_is_learnt_and_the_sideslip_stays_on_the_estimate() {
+        // The defaults: bias band 0.25 deg/s, washout 6 s.
+        let p = ControllerParams {
+            envelope: true,
+            ..ControllerParams::default()
+        };
+        // A steady left turn at the linear car's sideslip, -2 deg, where the sensors show a
+        // sideslip rate of -0.3 deg/s (a yaw rate reading 0.3 deg/s high): beyond the band,
+        // so without the steady-turn learning it would drift 0.3 deg/s for as long as the
+        // turn lasts.
+        let m = motion(0.2 + 0.3 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+        let mut e = Envelope::default();
+        settle(&mut e, &p, &m, 2000);
+        let rep = *e.report();
+        assert!((rep.beta_rad + 2.0 * DEG).abs() < 0.1 * DEG, "{rep:?}");
+        assert!(rep.beta_rate_radps.abs() < 0.02 * DEG, "{rep:?}");
+        // The band bounds the true rate: its upper edge is a_y / u less the offset + c2.
+        let c2 = p.envelope_beta_rate_radps;
+        assert!(
+            (rep.upper_radps - (0.2 + 0.3 * DEG + c2)).abs() < 0.02 * DEG,
+            "{rep:?}"
+        );
+        // An offset beyond what an IMU's can make of it (5 deg/s) is learnt only up to that:
+        // 1.5 deg/s + 0.45 m/s2 / 20 m/s.
+        let far = motion(0.2 + 5.0 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+        let mut f = Envelope::default();
+        settle(&mut f, &p, &far, 2000);
+        let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / 20.0;
+        let rate = f.report().beta_rate_radps;
+        assert!((rate - (-5.0 * DEG + max)).abs() < 1e-4, "{rate} {max}");
+    }
+
+    #[test]
+    fn a_slow_slide_is_not_learnt_and_not_washed_in() {
+        let p = ControllerParams {
+            envelope: true,
+            ..ControllerParams::default()
+        };
+        // A left turn in which the driver winds on steering (0.5 deg/s of road-wheel angle)
+        // while the car slides outward at 0.2 deg/s, inside the bias band; the tire model
+        // says the sideslip stays at -2 deg. Not steady: no offset is learnt, and the
+        // estimate does not pull the sideslip back in: it integrates the slide.
+        let mut e = Envelope::default();
+        let mut m = motion(0.2 + 0.2 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+        m.beta_est_rad = -2.0 * DEG;
+        // Start on the estimate.
+        settle(&mut e, &p, &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG), 2000);
+        for _ in 0..1000 {
+            m.delta_rad += 0.005 * 0.5 * DEG;
+            e.limit(&p, m.r_radps, &m, 0.005);
+        }
+        let beta = e.report().beta_rad;
+        // 5 s at -0.2 deg/s from -2 deg is -3 deg. The steady check needs about 0.2 s to see
+        // the ramp start, and takes that long for steady: the offset learnt meanwhile
+        // (0.2 deg/s over 0.2 s of its 1 s time constant) costs a quarter of the slide.
+        assert!(
+            beta < -2.7 * DEG && beta > -3.0 * DEG,
+            "{}",
+            beta.to_degrees()
+        );
+        // An estimate further out than the integral does pull it out (the washout's 6 s).
+        let mut out = Envelope::default();
+        settle(
+            &mut out,
+            &p,
+            &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG),
+            2000,
+        );
+        let mut m = motion(0.2, 4.0, -4.0 * DEG, -2.0 * DEG);
+        for _ in 0..200 {
+            m.delta_rad += 0.005 * 0.5 * DEG;
+            out.limit(&p, m.r_radps, &m, 0.005);
+        }
+        let beta = out.report().beta_rad;
+        assert!(
+            beta < -2.2 * DEG && beta > -2.5 * DEG,
+            "{}",
+            beta.to_degrees()
         );
     }
 

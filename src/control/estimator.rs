@@ -121,6 +121,8 @@ pub struct Estimator {
     ax_f: f64,
     ay_f: f64,
     friction: FrictionObserver,
+    /// [s] how long the lateral acceleration has been below the bias-learning level.
+    bias_level_held_s: f64,
     est: Estimate,
 }
 
@@ -146,6 +148,10 @@ impl FrictionObserver {
 
 /// [-] |ay| / (mu g) below which the lateral accelerometer bias is learnt.
 const BIAS_LEARNING_LEVEL: f64 = 0.3;
+/// [s] how long |ay| must have stayed below that level: a dip of the lateral acceleration
+/// (the friction dropping under a cornering car, a restart in the middle of a slide) is not
+/// a stretch inside the linear range, and its model error is not bias.
+const BIAS_LEARNING_HOLD_S: f64 = 0.5;
 
 /// Fiala (brush) lateral force of one axle and its slope: cornering stiffness `c` [N/rad],
 /// load `fz` [N], friction `mu`, slip angle `alpha` [rad]. F = mu Fz (1 - (1 - s)^3) sign(a),
@@ -215,6 +221,7 @@ impl Estimator {
             ax_f: 0.0,
             ay_f: 0.0,
             friction: FrictionObserver::default(),
+            bias_level_held_s: 0.0,
             est: Estimate::default(),
         }
     }
@@ -396,7 +403,12 @@ impl Estimator {
         let level = (inp.ay_mps2 - self.xv[1]).abs() / (mu * p.mu_y_scale * G);
         // The bias is learnt only well inside the linear range; above it, it is held
         // (no process noise, no gain) so that tire-model error is not read as bias.
-        let learn_bias = level < BIAS_LEARNING_LEVEL;
+        self.bias_level_held_s = if level < BIAS_LEARNING_LEVEL {
+            self.bias_level_held_s + dt
+        } else {
+            0.0
+        };
+        let learn_bias = self.bias_level_held_s >= BIAS_LEARNING_HOLD_S;
         let qbv = if learn_bias { qb } else { 0.0 };
         self.pv = fv * self.pv * fv.transpose() + Matrix2::new(qv, 0.0, 0.0, qbv);
         let v0 = self.xv[0];
@@ -515,6 +527,36 @@ mod tests {
             e.update(&turn(0.5 * G), 0.005);
         }
         assert_eq!(e.estimate().mu, 0.3);
+    }
+
+    #[test]
+    fn the_lateral_bias_is_learnt_only_after_a_stretch_in_the_linear_range() {
+        let vp = VehicleParams::default();
+        let g = Geometry::new(&vp);
+        let mut e = Estimator::new(g, &ControllerParams::default());
+        // Straight ahead at 17.5 m/s with a lateral accelerometer that reads 0.4 m/s2 (level
+        // 0.07 of mu 0.6 g): a bias, but it is learnt only once the level has held 0.5 s.
+        let inp = Inputs {
+            wheel_speed_radps: [50.0; 4],
+            ay_mps2: 0.4,
+            mu: Some(0.6),
+            ..Default::default()
+        };
+        for _ in 0..90 {
+            e.update(&inp, 0.005);
+        }
+        assert_eq!(e.estimate().ay_bias_mps2, 0.0, "{:?}", e.estimate());
+        for _ in 0..400 {
+            e.update(&inp, 0.005);
+        }
+        let b = e.estimate().ay_bias_mps2;
+        assert!(b > 0.1, "{b}");
+        // A restart starts the stretch afresh: no learning in the first 0.5 s.
+        e.reset();
+        for _ in 0..90 {
+            e.update(&inp, 0.005);
+        }
+        assert_eq!(e.estimate().ay_bias_mps2, 0.0);
     }
 
     #[test]
