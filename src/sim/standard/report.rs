@@ -4,7 +4,7 @@
 
 use std::fmt::Write;
 
-use super::suite::{lane_limit_kph, verdict, Entrant, VehicleRuns, BETA_EXCESS_RAD};
+use super::suite::{lane_limit_kph, table4_runs, verdict, Entrant, VehicleRuns, BETA_EXCESS_RAD};
 use super::{lane_change, Bound, Run, Test};
 use crate::control::Mode;
 
@@ -131,12 +131,7 @@ pub fn criteria_table(v: &VehicleRuns, entrants: &[Entrant]) -> String {
 /// The rows that read the targets across the catalogue and across controllers.
 /// Why this is long: one row per target of docs/standard-tests.md, in the table's order.
 fn targets_rows(v: &VehicleRuns, entrants: &[Entrant]) -> String {
-    let table4: Vec<&[Run]> = entrants
-        .iter()
-        .zip(&v.entrants)
-        .filter(|(e, _)| matches!(e.mode, Mode::Nonpredictive | Mode::Mpc))
-        .map(|(_, r)| r.as_slice())
-        .collect();
+    let table4 = table4_runs(entrants, &v.entrants);
     let mut s = String::new();
     let mut line = |label: &str, bound: &str, cells: Vec<String>| {
         let _ = write!(s, "| all | every run | {} | {bound} |", cell_text(label));
@@ -227,12 +222,7 @@ pub fn mismatch_table(vehicles: &[VehicleRuns], entrants: &[Entrant]) -> String 
     }
     s.push('\n');
     for v in vehicles {
-        let table4: Vec<&[Run]> = entrants
-            .iter()
-            .zip(&v.entrants)
-            .filter(|(e, _)| matches!(e.mode, Mode::Nonpredictive | Mode::Mpc))
-            .map(|(_, r)| r.as_slice())
-            .collect();
+        let table4 = table4_runs(entrants, &v.entrants);
         let _ = write!(s, "| {} | {} |", v.mismatch.name, v.mismatch.what);
         for runs in &v.entrants {
             let x = verdict(runs, &v.passive, &table4);

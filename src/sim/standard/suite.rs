@@ -92,6 +92,25 @@ impl Entrant {
     pub fn name(&self) -> &'static str {
         self.mode.name()
     }
+
+    /// One of the paper's controllers (`nonpredictive`, `mpc`) at Table 4's weights, with or
+    /// without an envelope: a reference of the "unstable where a Table 4 controller is
+    /// stable" target (`tvgw suite` and `tvgw sweep` count it by this one rule).
+    pub fn is_table4(&self) -> bool {
+        matches!(self.mode, Mode::Nonpredictive | Mode::Mpc)
+            && self.weights == crate::sim::study::table4()
+    }
+}
+
+/// The runs of the Table 4 controllers among `entrants` ([`Entrant::is_table4`]) on one
+/// vehicle, from `runs` (per entrant, in the same order).
+pub fn table4_runs<'a>(entrants: &[Entrant], runs: &'a [Vec<Run>]) -> Vec<&'a [Run]> {
+    entrants
+        .iter()
+        .zip(runs)
+        .filter(|(e, _)| e.is_table4())
+        .map(|(_, r)| r.as_slice())
+        .collect()
 }
 
 /// The runs of every entrant on one vehicle.
@@ -244,6 +263,29 @@ mod tests {
         r.peak_beta_rad = beta_deg.to_radians();
         r.stable = stable;
         r
+    }
+
+    #[test]
+    fn a_table4_reference_is_a_paper_controller_at_table4_with_or_without_the_envelope() {
+        let config = Config::embedded();
+        let np = Entrant::of(Mode::Nonpredictive, &config);
+        assert!(np.is_table4() && Entrant::of(Mode::Mpc, &config).is_table4());
+        assert!(Entrant {
+            envelope: None,
+            ..np
+        }
+        .is_table4());
+        // Other weights, or another mode, are not the paper's controller.
+        let mut w = np.weights;
+        w.yaw_gain = 40_000.0;
+        assert!(!Entrant { weights: w, ..np }.is_table4());
+        assert!(!Entrant::of(Mode::MpcCoupled, &config).is_table4());
+        assert!(!Entrant::of(Mode::Off, &config).is_table4());
+        let entrants = [Entrant::of(Mode::Off, &config), np];
+        let runs = vec![vec![run("a", 1.0, false)], vec![run("a", 1.0, true)]];
+        let t4 = table4_runs(&entrants, &runs);
+        assert_eq!(t4.len(), 1);
+        assert!(t4[0][0].stable);
     }
 
     #[test]

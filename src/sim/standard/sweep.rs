@@ -11,8 +11,10 @@
 
 use std::fmt::Write;
 
-use super::suite::{lane_limit_kph, run_suite, verdict, Entrant, EnvelopeTuning, VehicleRuns};
-use super::{lane_change, Run, StandardError, Test};
+use super::suite::{
+    lane_limit_kph, run_suite, table4_runs, verdict, Entrant, EnvelopeTuning, VehicleRuns,
+};
+use super::{lane_change, StandardError, Test};
 use crate::can::map::SignalMap;
 use crate::can::Network;
 use crate::config::Config;
@@ -70,10 +72,6 @@ impl Score {
     }
 }
 
-fn is_table4(e: &Entrant) -> bool {
-    matches!(e.mode, Mode::Nonpredictive | Mode::Mpc) && e.weights == table4()
-}
-
 /// The score of every entrant of `vehicles` (from [`run_suite`] with `entrants`).
 pub fn scores(vehicles: &[VehicleRuns], entrants: &[Entrant]) -> Vec<Score> {
     (0..entrants.len())
@@ -91,12 +89,7 @@ pub fn scores(vehicles: &[VehicleRuns], entrants: &[Entrant]) -> Vec<Score> {
                 rms_yaw_err_degps: f64::NAN,
             };
             for v in vehicles {
-                let table4: Vec<&[Run]> = entrants
-                    .iter()
-                    .zip(&v.entrants)
-                    .filter(|(x, _)| is_table4(x))
-                    .map(|(_, r)| r.as_slice())
-                    .collect();
+                let table4 = table4_runs(entrants, &v.entrants);
                 let x = verdict(&v.entrants[e], &v.passive, &table4);
                 s.disqualifying += x.unstable_where_either_stable;
                 s.beta_over += x.beta_above_passive;
@@ -263,12 +256,7 @@ pub fn write_csv<W: std::io::Write>(
          limit_mu05_kph"
     )?;
     for v in vehicles {
-        let table4: Vec<&[Run]> = grid
-            .iter()
-            .zip(&v.entrants)
-            .filter(|(x, _)| is_table4(x))
-            .map(|(_, r)| r.as_slice())
-            .collect();
+        let table4 = table4_runs(grid, &v.entrants);
         for (e, runs) in grid.iter().zip(&v.entrants) {
             let x = verdict(runs, &v.passive, &table4);
             writeln!(
