@@ -65,13 +65,14 @@ const STEADY_FAST_S: f64 = 0.2;
 const STEADY_SLOW_S: f64 = 1.0;
 /// [rad/s], [m/s2], [rad], [rad] how far the fast and slow averages of the yaw rate, the
 /// lateral acceleration, the road-wheel angle and the estimator's sideslip may differ in a
-/// steady turn (0.5 deg/s, 0.2 m/s2, 0.05 deg, 0.1 deg: rates of about 0.6 deg/s2,
-/// 0.25 m/s3, 0.06 deg/s and 0.12 deg/s).
-const STEADY_R_RADPS: f64 = 0.0087;
+/// steady turn (1 deg/s, 0.3 m/s2, 0.15 deg, 0.1 deg: rates of about 1.2 deg/s2,
+/// 0.4 m/s3, 0.2 deg/s and 0.12 deg/s; tighter, a circle still settling after its turn-in
+/// was not steady for 4 s and a 1.7 deg/s offset drifted the sideslip by 6 deg).
+const STEADY_R_RADPS: f64 = 0.0175;
 /// See [`STEADY_R_RADPS`].
-const STEADY_AY_MPS2: f64 = 0.2;
+const STEADY_AY_MPS2: f64 = 0.3;
 /// See [`STEADY_R_RADPS`].
-const STEADY_DELTA_RAD: f64 = 0.00087;
+const STEADY_DELTA_RAD: f64 = 0.0026;
 /// See [`STEADY_R_RADPS`].
 const STEADY_BETA_RAD: f64 = 0.00175;
 /// [m/s2] and the forward speed steady (|du/dt| below this).
@@ -84,7 +85,7 @@ const TURN_LEARN_S: f64 = 1.0;
 /// [s] time constant of the pull towards the estimator's sideslip in a steady turn (the
 /// washout's own, `envelope_washout_s`, elsewhere): the kinematic integral carries no
 /// information there, and what it drifted by before the offset was learnt goes.
-const STEADY_PULL_S: f64 = 1.5;
+const STEADY_PULL_S: f64 = 0.5;
 /// [rad/s], [m/s2] the largest yaw-rate and lateral-acceleration offsets the learnt rate
 /// offset may stand for (1.5x a healthy IMU's 1 deg/s and 0.3 m/s2): what a slow slide
 /// could still make of it in a steady-looking turn stays within this.
@@ -268,16 +269,10 @@ impl Envelope {
         &self.last
     }
 
-    /// [rad/s] the reference `r_d` clamped to the band for the motion `m`, over a cycle of
-    /// `dt` [s]. Below `min_control_speed_mps` (or with the envelope off) `r_d` passes and
-    /// the kinematic sideslip decays.
-    pub fn limit(&mut self, p: &ControllerParams, r_d: f64, m: &Motion, dt: f64) -> f64 {
+    /// The kinematic sideslip's step for the motion `m` over `dt` [s] (the offsets learnt,
+    /// the rate integrated, the washout); its rate [rad/s], offset removed.
+    fn update_sideslip(&mut self, p: &ControllerParams, m: &Motion, dt: f64) -> f64 {
         let washout = (dt / p.envelope_washout_s).min(1.0);
-        if !p.envelope || m.u_mps.abs() < p.min_control_speed_mps {
-            self.beta_kin_rad *= 1.0 - washout;
-            self.last = EnvelopeReport::default();
-            return r_d;
-        }
         // beta' = v' / u - v u' / u^2 with v' = a_y - u r (small angles).
         let raw = m.ay_mps2 / m.u_mps - m.r_radps;
         // Straight ahead the true rate is zero: what the sensors show then is their bias.
@@ -314,15 +309,31 @@ impl Envelope {
             0.0
         };
         // A complementary filter: the kinematic rate integrated, pulled towards the
-        // estimator's sideslip only while the car is in a steady state.
+        // estimator's sideslip only while the rate is a bias's (and, in a turn, outside a
+        // steady state, only outward).
         self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        rate
+    }
+
+    /// [rad/s] the reference `r_d` clamped to the band for the motion `m`, over a cycle of
+    /// `dt` [s]. Below `min_control_speed_mps` (or with the envelope off) `r_d` passes and
+    /// the kinematic sideslip decays.
+    pub fn limit(&mut self, p: &ControllerParams, r_d: f64, m: &Motion, dt: f64) -> f64 {
+        let washout = (dt / p.envelope_washout_s).min(1.0);
+        if !p.envelope || m.u_mps.abs() < p.min_control_speed_mps {
+            self.beta_kin_rad *= 1.0 - washout;
+            self.last = EnvelopeReport::default();
+            return r_d;
+        }
+        let rate = self.update_sideslip(p, m, dt);
         let beta = self.beta_kin_rad;
+        let turn = m.ay_mps2.signum();
         let (mut lower, mut upper) = phase_band(p, m, beta, self.rate_bias_radps);
         // In a turn, only the edge on the slide's side is kept: it holds off and takes back
         // an outward slide. The other edge would hold the yaw rate up at a_y / u - c2 while a
         // slide comes back, or ask for more yaw into the turn than the car has: the envelope
         // never adds yaw the reference did not ask for (docs/stability.md, "One-sided").
-        if in_turn {
+        if m.ay_mps2.abs() >= STRAIGHT_AY_MPS2 {
             if turn > 0.0 {
                 lower = f64::NEG_INFINITY;
             } else {
@@ -358,311 +369,4 @@ impl Envelope {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn params() -> ControllerParams {
-        ControllerParams {
-            envelope: true,
-            envelope_beta_rate_radps: 2f64.to_radians(),
-            envelope_beta_margin_rad: 1f64.to_radians(),
-            envelope_washout_s: 1.0,
-            envelope_bias_rate_radps: 0.5f64.to_radians(),
-            ..ControllerParams::default()
-        }
-    }
-
-    fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
-        Motion {
-            u_mps: 20.0,
-            r_radps: r,
-            ay_mps2: ay,
-            du_dt_mps2: 0.0,
-            delta_rad: 0.05,
-            beta_est_rad: beta,
-            beta_lin_rad: beta_lin,
-            reach_radps: f64::INFINITY,
-            mu_reach: 1.0,
-        }
-    }
-
-    const DEG: f64 = std::f64::consts::PI / 180.0;
-
-    #[test]
-    fn linear_sideslip_by_hand() {
-        // m 2000, lf 1.2, lr 1.6, rear axle 100 kN/rad; a_y 4 m/s2 at 20 m/s:
-        // 1.6 * 4 / 400 - 2000 * 1.2 * 4 / (2.8 * 100000) = 0.016 - 0.034286.
-        let b = linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, 4.0, 20.0);
-        assert!((b - (0.016 - 9600.0 / 280_000.0)).abs() < 1e-12, "{b}");
-        assert_eq!(linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, -4.0, 20.0), -b);
-    }
-
-    /// `n` cycles of `m` (the complementary filter settles on a steady motion).
-    fn settle(e: &mut Envelope, p: &ControllerParams, m: &Motion, n: usize) {
-        for _ in 0..n {
-            e.limit(p, m.r_radps, m, 0.005);
-        }
-    }
-
-    #[test]
-    fn allowance_by_hand() {
-        // c2 2 deg/s, dbeta 1 deg, c1 2 1/s.
-        let (c2, db, c1) = (2.0 * DEG, 1.0 * DEG, 2.0);
-        assert_eq!(allowance(0.5 * DEG, c2, db, c1), c2);
-        assert_eq!(allowance(0.0, c2, db, c1), c2);
-        assert!((allowance(-0.5 * DEG, c2, db, c1) - 1.0 * DEG).abs() < 1e-15);
-        assert!(allowance(-DEG, c2, db, c1).abs() < 1e-15);
-        // 2 deg past the margin: 2 * (-1 deg) per second back.
-        assert!((allowance(-2.0 * DEG, c2, db, c1) + 2.0 * DEG).abs() < 1e-15);
-    }
-
-    #[test]
-    fn inside_the_band_the_reference_passes() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Steady left turn at the linear car's sideslip: once the filter has settled on it,
-        // the band is a_y / u +- c2 (2 deg/s).
-        let m = motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        assert_eq!(e.limit(&p, 0.21, &m, 0.005), 0.21);
-        let rep = *e.report();
-        assert!(!rep.active);
-        assert!((rep.beta_rad + 2.0 * DEG).abs() < 1e-5, "{rep:?}");
-        assert!(
-            (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
-            "{rep:?}"
-        );
-        // In a left turn the lower edge is dropped (one-sided: it could only hold the yaw
-        // rate up); the mirror image keeps the lower edge and drops the upper one.
-        assert_eq!(rep.lower_radps, f64::NEG_INFINITY, "{rep:?}");
-        let mut e = Envelope::default();
-        let m = motion(-0.2, -4.0, 2.0 * DEG, 2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        assert_eq!(e.limit(&p, -0.21, &m, 0.005), -0.21);
-        let rep = *e.report();
-        assert_eq!(rep.upper_radps, f64::INFINITY, "{rep:?}");
-        assert!(
-            (rep.lower_radps - (-0.2 - 2.0 * DEG)).abs() < 1e-5,
-            "{rep:?}"
-        );
-    }
-
-    #[test]
-    fn past_the_linear_cars_sideslip_the_reference_is_below_the_yaw_rate() {
-        let p = params();
-        // Oversteer in a left turn, settled: beta -6 deg where the linear car runs at -2,
-        // 3 deg past the margin; upper = a_y / u + c1 (-3 deg) = 0.2 - 6 deg: a clockwise
-        // demand below the yaw rate.
-        let mut e = Envelope::default();
-        let m = motion(0.2, 4.0, -6.0 * DEG, -2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        let r = e.limit(&p, 0.3, &m, 0.005);
-        assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
-        assert!(r < m.r_radps && e.report().active);
-        // Mirror image: a right turn.
-        let mut e = Envelope::default();
-        let m = motion(-0.2, -4.0, 6.0 * DEG, 2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        let r = e.limit(&p, -0.3, &m, 0.005);
-        assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
-        // Less sideslip than the linear car, 1 deg past the margin: in a turn only the slide
-        // side's edge is kept, so nothing asks the car to rotate into the turn beyond the
-        // reference (r_d 0.15 passes), and the upper edge is a_y / u + c2.
-        let mut u = Envelope::default();
-        let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
-        settle(&mut u, &p, &m, 2000);
-        assert_eq!(u.limit(&p, 0.15, &m, 0.005), 0.15);
-        assert!(u.report().lower_radps == f64::NEG_INFINITY);
-        for r_d in [0.3, 0.4] {
-            assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
-        }
-        // A slide coming back (beta' > 0 in a left turn, the yaw rate well below a_y / u) is
-        // not held up: the reference 0 passes.
-        let mut back = Envelope::default();
-        let m = motion(0.05, 4.0, -6.0 * DEG, -2.0 * DEG);
-        settle(&mut back, &p, &Motion { r_radps: 0.2, ..m }, 2000);
-        assert_eq!(back.limit(&p, 0.0, &m, 0.005), 0.0);
-        // Straight ahead (|a_y| under 0.5 m/s2) both edges stay.
-        let mut s = Envelope::default();
-        let m = motion(0.1, 0.2, 0.0, 0.0);
-        settle(&mut s, &p, &m, 2000);
-        assert!(s.report().lower_radps.is_finite() && s.report().upper_radps.is_finite());
-    }
-
-    #[test]
-    fn a_slide_the_estimator_misses_is_integrated_from_the_sensors() {
-        let p = params();
-        let mut e = Envelope::default();
-        // The estimator says beta 0 while the yaw rate runs 0.1 rad/s ahead of a_y / u for
-        // 0.5 s: the kinematic sideslip reaches -0.1 * 0.5, no washout (a slide).
-        let m = motion(0.3, 4.0, 0.0, 0.0);
-        for _ in 0..100 {
-            e.limit(&p, 0.3, &m, 0.005);
-        }
-        assert!(
-            (e.report().beta_rad + 0.05).abs() < 1e-4,
-            "{:?}",
-            e.report()
-        );
-        assert!(e.report().active);
-        // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T, and in
-        // a steady turn, with the offset learnt, onto the estimate (0).
-        let mut b = Envelope::default();
-        let biased = motion(0.2 + 0.3 * DEG, 4.0, 0.0, 0.0);
-        for _ in 0..2000 {
-            b.limit(&p, 0.2, &biased, 0.005);
-        }
-        let beta = b.report().beta_rad;
-        assert!(
-            beta <= 0.0 && beta > -0.3 * DEG * 0.5,
-            "{}",
-            beta.to_degrees()
-        );
-        // Off, or below the control speed: the reference passes.
-        let off = ControllerParams {
-            envelope: false,
-            ..p.clone()
-        };
-        assert_eq!(e.limit(&off, 0.3, &m, 0.005), 0.3);
-        let slow = Motion { u_mps: 1.0, ..m };
-        assert_eq!(e.limit(&p, 0.3, &slow, 0.005), 0.3);
-        e.reset();
-        assert_eq!(e.report(), &EnvelopeReport::default());
-    }
-
-    #[test]
-    fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Straight ahead with a yaw-rate bias of 0.3 deg/s: the sensors show beta' = -0.3
-        // deg/s; learnt as their offset, the rate the envelope reads goes to zero.
-        let straight = Motion {
-            delta_rad: 0.0,
-            ..motion(0.3 * DEG, 0.0, 0.0, 0.0)
-        };
-        settle(&mut e, &p, &straight, 1000);
-        assert!(e.report().beta_rate_radps.abs() < 1e-6, "{:?}", e.report());
-        // A left turn in which the car slides outward past the linear car's sideslip
-        // (beta' -0.02 rad/s for 0.3 s): no reference above the yaw rate it has.
-        let mut s = Envelope::default();
-        let m = motion(0.22, 4.0, 0.0, 0.0);
-        for _ in 0..60 {
-            s.limit(&p, 0.35, &m, 0.005);
-        }
-        assert!((s.limit(&p, 0.35, &m, 0.005) - m.r_radps).abs() < 1e-12);
-        let off = ControllerParams {
-            envelope_no_push_while_sliding: false,
-            ..p.clone()
-        };
-        let mut t = Envelope::default();
-        for _ in 0..60 {
-            t.limit(&off, 0.35, &m, 0.005);
-        }
-        // Without that rule, early in the slide the band still allows a push.
-        assert!(
-            t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
-            "{:?}",
-            t.report()
-        );
-    }
-
-    #[test]
-    fn a_steady_turns_offset_is_learnt_and_the_sideslip_stays_on_the_estimate() {
-        // The defaults: bias band 0.25 deg/s, washout 6 s.
-        let p = ControllerParams {
-            envelope: true,
-            ..ControllerParams::default()
-        };
-        // A steady left turn at the linear car's sideslip, -2 deg, where the sensors show a
-        // sideslip rate of -0.3 deg/s (a yaw rate reading 0.3 deg/s high): beyond the band,
-        // so without the steady-turn learning it would drift 0.3 deg/s for as long as the
-        // turn lasts.
-        let m = motion(0.2 + 0.3 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
-        let mut e = Envelope::default();
-        settle(&mut e, &p, &m, 2000);
-        let rep = *e.report();
-        assert!((rep.beta_rad + 2.0 * DEG).abs() < 0.1 * DEG, "{rep:?}");
-        assert!(rep.beta_rate_radps.abs() < 0.02 * DEG, "{rep:?}");
-        // The band bounds the true rate: its upper edge is a_y / u less the offset + c2.
-        let c2 = p.envelope_beta_rate_radps;
-        assert!(
-            (rep.upper_radps - (0.2 + 0.3 * DEG + c2)).abs() < 0.02 * DEG,
-            "{rep:?}"
-        );
-        // An offset beyond what an IMU's can make of it (5 deg/s) is learnt only up to that:
-        // 1.5 deg/s + 0.45 m/s2 / 20 m/s.
-        let far = motion(0.2 + 5.0 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
-        let mut f = Envelope::default();
-        settle(&mut f, &p, &far, 2000);
-        let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / 20.0;
-        let rate = f.report().beta_rate_radps;
-        assert!((rate - (-5.0 * DEG + max)).abs() < 1e-4, "{rate} {max}");
-    }
-
-    #[test]
-    fn a_slow_slide_is_not_learnt_and_not_washed_in() {
-        let p = ControllerParams {
-            envelope: true,
-            ..ControllerParams::default()
-        };
-        // A left turn in which the driver winds on steering (0.5 deg/s of road-wheel angle)
-        // while the car slides outward at 0.2 deg/s, inside the bias band; the tire model
-        // says the sideslip stays at -2 deg. Not steady: no offset is learnt, and the
-        // estimate does not pull the sideslip back in: it integrates the slide.
-        let mut e = Envelope::default();
-        let mut m = motion(0.2 + 0.2 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
-        m.beta_est_rad = -2.0 * DEG;
-        // Start on the estimate.
-        settle(&mut e, &p, &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG), 2000);
-        for _ in 0..1000 {
-            m.delta_rad += 0.005 * 0.5 * DEG;
-            e.limit(&p, m.r_radps, &m, 0.005);
-        }
-        let beta = e.report().beta_rad;
-        // 5 s at -0.2 deg/s from -2 deg is -3 deg. The steady check needs about 0.2 s to see
-        // the ramp start, and takes that long for steady: the offset learnt meanwhile
-        // (0.2 deg/s over 0.2 s of its 1 s time constant) costs a quarter of the slide.
-        assert!(
-            beta < -2.7 * DEG && beta > -3.0 * DEG,
-            "{}",
-            beta.to_degrees()
-        );
-        // An estimate further out than the integral does pull it out (the washout's 6 s).
-        let mut out = Envelope::default();
-        settle(
-            &mut out,
-            &p,
-            &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG),
-            2000,
-        );
-        let mut m = motion(0.2, 4.0, -4.0 * DEG, -2.0 * DEG);
-        for _ in 0..200 {
-            m.delta_rad += 0.005 * 0.5 * DEG;
-            out.limit(&p, m.r_radps, &m, 0.005);
-        }
-        let beta = out.report().beta_rad;
-        assert!(
-            beta < -2.2 * DEG && beta > -2.5 * DEG,
-            "{}",
-            beta.to_degrees()
-        );
-    }
-
-    #[test]
-    fn the_reference_stays_within_reach_of_the_yaw_rate() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Understeer with room in the sideslip band, but only 0.05 rad/s of reach.
-        let m = Motion {
-            reach_radps: 0.05,
-            ..motion(0.15, 4.0, 0.0, -2.0 * DEG)
-        };
-        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.2).abs() < 1e-12);
-        // A slide whose band lies beyond the reach: its near edge, r - reach.
-        let m = Motion {
-            reach_radps: 0.05,
-            ..motion(0.4, 4.0, -15.0 * DEG, -2.0 * DEG)
-        };
-        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.35).abs() < 1e-12);
-    }
-}
+mod tests;

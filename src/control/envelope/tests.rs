@@ -1,0 +1,310 @@
+//! The envelope's unit tests (by hand: the band, the offsets, the washout, the reach).
+
+use super::*;
+
+fn params() -> ControllerParams {
+    ControllerParams {
+        envelope: true,
+        envelope_beta_rate_radps: 2f64.to_radians(),
+        envelope_beta_margin_rad: 1f64.to_radians(),
+        envelope_washout_s: 1.0,
+        envelope_bias_rate_radps: 0.5f64.to_radians(),
+        ..ControllerParams::default()
+    }
+}
+
+fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
+    Motion {
+        u_mps: 20.0,
+        r_radps: r,
+        ay_mps2: ay,
+        du_dt_mps2: 0.0,
+        delta_rad: 0.05,
+        beta_est_rad: beta,
+        beta_lin_rad: beta_lin,
+        reach_radps: f64::INFINITY,
+        mu_reach: 1.0,
+    }
+}
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+#[test]
+fn linear_sideslip_by_hand() {
+    // m 2000, lf 1.2, lr 1.6, rear axle 100 kN/rad; a_y 4 m/s2 at 20 m/s:
+    // 1.6 * 4 / 400 - 2000 * 1.2 * 4 / (2.8 * 100000) = 0.016 - 0.034286.
+    let b = linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, 4.0, 20.0);
+    assert!((b - (0.016 - 9600.0 / 280_000.0)).abs() < 1e-12, "{b}");
+    assert_eq!(linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, -4.0, 20.0), -b);
+}
+
+/// `n` cycles of `m` (the complementary filter settles on a steady motion).
+fn settle(e: &mut Envelope, p: &ControllerParams, m: &Motion, n: usize) {
+    for _ in 0..n {
+        e.limit(p, m.r_radps, m, 0.005);
+    }
+}
+
+#[test]
+fn allowance_by_hand() {
+    // c2 2 deg/s, dbeta 1 deg, c1 2 1/s.
+    let (c2, db, c1) = (2.0 * DEG, 1.0 * DEG, 2.0);
+    assert_eq!(allowance(0.5 * DEG, c2, db, c1), c2);
+    assert_eq!(allowance(0.0, c2, db, c1), c2);
+    assert!((allowance(-0.5 * DEG, c2, db, c1) - 1.0 * DEG).abs() < 1e-15);
+    assert!(allowance(-DEG, c2, db, c1).abs() < 1e-15);
+    // 2 deg past the margin: 2 * (-1 deg) per second back.
+    assert!((allowance(-2.0 * DEG, c2, db, c1) + 2.0 * DEG).abs() < 1e-15);
+}
+
+#[test]
+fn inside_the_band_the_reference_passes() {
+    let p = params();
+    let mut e = Envelope::default();
+    // Steady left turn at the linear car's sideslip: once the filter has settled on it,
+    // the band is a_y / u +- c2 (2 deg/s).
+    let m = motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG);
+    settle(&mut e, &p, &m, 2000);
+    assert_eq!(e.limit(&p, 0.21, &m, 0.005), 0.21);
+    let rep = *e.report();
+    assert!(!rep.active);
+    assert!((rep.beta_rad + 2.0 * DEG).abs() < 1e-5, "{rep:?}");
+    assert!(
+        (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
+        "{rep:?}"
+    );
+    // In a left turn the lower edge is dropped (one-sided: it could only hold the yaw
+    // rate up); the mirror image keeps the lower edge and drops the upper one.
+    assert_eq!(rep.lower_radps, f64::NEG_INFINITY, "{rep:?}");
+    let mut e = Envelope::default();
+    let m = motion(-0.2, -4.0, 2.0 * DEG, 2.0 * DEG);
+    settle(&mut e, &p, &m, 2000);
+    assert_eq!(e.limit(&p, -0.21, &m, 0.005), -0.21);
+    let rep = *e.report();
+    assert_eq!(rep.upper_radps, f64::INFINITY, "{rep:?}");
+    assert!(
+        (rep.lower_radps - (-0.2 - 2.0 * DEG)).abs() < 1e-5,
+        "{rep:?}"
+    );
+}
+
+#[test]
+fn past_the_linear_cars_sideslip_the_reference_is_below_the_yaw_rate() {
+    let p = params();
+    // Oversteer in a left turn, settled: beta -6 deg where the linear car runs at -2,
+    // 3 deg past the margin; upper = a_y / u + c1 (-3 deg) = 0.2 - 6 deg: a clockwise
+    // demand below the yaw rate.
+    let mut e = Envelope::default();
+    let m = motion(0.2, 4.0, -6.0 * DEG, -2.0 * DEG);
+    settle(&mut e, &p, &m, 2000);
+    let r = e.limit(&p, 0.3, &m, 0.005);
+    assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
+    assert!(r < m.r_radps && e.report().active);
+    // Mirror image: a right turn.
+    let mut e = Envelope::default();
+    let m = motion(-0.2, -4.0, 6.0 * DEG, 2.0 * DEG);
+    settle(&mut e, &p, &m, 2000);
+    let r = e.limit(&p, -0.3, &m, 0.005);
+    assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
+    // Less sideslip than the linear car, 1 deg past the margin: in a turn only the slide
+    // side's edge is kept, so nothing asks the car to rotate into the turn beyond the
+    // reference (r_d 0.15 passes), and the upper edge is a_y / u + c2.
+    let mut u = Envelope::default();
+    let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
+    settle(&mut u, &p, &m, 2000);
+    assert_eq!(u.limit(&p, 0.15, &m, 0.005), 0.15);
+    assert!(u.report().lower_radps == f64::NEG_INFINITY);
+    for r_d in [0.3, 0.4] {
+        assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
+    }
+    // A slide coming back (beta' > 0 in a left turn, the yaw rate well below a_y / u) is
+    // not held up: the reference 0 passes.
+    let mut back = Envelope::default();
+    let m = motion(0.05, 4.0, -6.0 * DEG, -2.0 * DEG);
+    settle(&mut back, &p, &Motion { r_radps: 0.2, ..m }, 2000);
+    assert_eq!(back.limit(&p, 0.0, &m, 0.005), 0.0);
+    // Straight ahead (|a_y| under 0.5 m/s2) both edges stay.
+    let mut s = Envelope::default();
+    let m = motion(0.1, 0.2, 0.0, 0.0);
+    settle(&mut s, &p, &m, 2000);
+    assert!(s.report().lower_radps.is_finite() && s.report().upper_radps.is_finite());
+}
+
+#[test]
+fn a_slide_the_estimator_misses_is_integrated_from_the_sensors() {
+    let p = params();
+    let mut e = Envelope::default();
+    // The estimator says beta 0 while the yaw rate runs 0.1 rad/s ahead of a_y / u for
+    // 0.5 s: the kinematic sideslip reaches -0.1 * 0.5, no washout (a slide).
+    let m = motion(0.3, 4.0, 0.0, 0.0);
+    for _ in 0..100 {
+        e.limit(&p, 0.3, &m, 0.005);
+    }
+    assert!(
+        (e.report().beta_rad + 0.05).abs() < 1e-4,
+        "{:?}",
+        e.report()
+    );
+    assert!(e.report().active);
+    // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T, and in
+    // a steady turn, with the offset learnt, onto the estimate (0).
+    let mut b = Envelope::default();
+    let biased = motion(0.2 + 0.3 * DEG, 4.0, 0.0, 0.0);
+    for _ in 0..2000 {
+        b.limit(&p, 0.2, &biased, 0.005);
+    }
+    let beta = b.report().beta_rad;
+    assert!(
+        beta <= 0.0 && beta > -0.3 * DEG * 0.5,
+        "{}",
+        beta.to_degrees()
+    );
+    // Off, or below the control speed: the reference passes.
+    let off = ControllerParams {
+        envelope: false,
+        ..p.clone()
+    };
+    assert_eq!(e.limit(&off, 0.3, &m, 0.005), 0.3);
+    let slow = Motion { u_mps: 1.0, ..m };
+    assert_eq!(e.limit(&p, 0.3, &slow, 0.005), 0.3);
+    e.reset();
+    assert_eq!(e.report(), &EnvelopeReport::default());
+}
+
+#[test]
+fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
+    let p = params();
+    let mut e = Envelope::default();
+    // Straight ahead with a yaw-rate bias of 0.3 deg/s: the sensors show beta' = -0.3
+    // deg/s; learnt as their offset, the rate the envelope reads goes to zero.
+    let straight = Motion {
+        delta_rad: 0.0,
+        ..motion(0.3 * DEG, 0.0, 0.0, 0.0)
+    };
+    settle(&mut e, &p, &straight, 1000);
+    assert!(e.report().beta_rate_radps.abs() < 1e-6, "{:?}", e.report());
+    // A left turn in which the car slides outward past the linear car's sideslip
+    // (beta' -0.02 rad/s for 0.3 s): no reference above the yaw rate it has.
+    let mut s = Envelope::default();
+    let m = motion(0.22, 4.0, 0.0, 0.0);
+    for _ in 0..60 {
+        s.limit(&p, 0.35, &m, 0.005);
+    }
+    assert!((s.limit(&p, 0.35, &m, 0.005) - m.r_radps).abs() < 1e-12);
+    let off = ControllerParams {
+        envelope_no_push_while_sliding: false,
+        ..p.clone()
+    };
+    let mut t = Envelope::default();
+    for _ in 0..60 {
+        t.limit(&off, 0.35, &m, 0.005);
+    }
+    // Without that rule, early in the slide the band still allows a push.
+    assert!(
+        t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
+        "{:?}",
+        t.report()
+    );
+}
+
+#[test]
+fn a_steady_turns_offset_is_learnt_and_the_sideslip_stays_on_the_estimate() {
+    // The defaults: bias band 0.25 deg/s, washout 6 s.
+    let p = ControllerParams {
+        envelope: true,
+        ..ControllerParams::default()
+    };
+    // A steady left turn at the linear car's sideslip, -2 deg, where the sensors show a
+    // sideslip rate of -0.3 deg/s (a yaw rate reading 0.3 deg/s high): beyond the band,
+    // so without the steady-turn learning it would drift 0.3 deg/s for as long as the
+    // turn lasts.
+    let m = motion(0.2 + 0.3 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+    let mut e = Envelope::default();
+    settle(&mut e, &p, &m, 2000);
+    let rep = *e.report();
+    assert!((rep.beta_rad + 2.0 * DEG).abs() < 0.1 * DEG, "{rep:?}");
+    assert!(rep.beta_rate_radps.abs() < 0.02 * DEG, "{rep:?}");
+    // The band bounds the true rate: its upper edge is a_y / u less the offset + c2.
+    let c2 = p.envelope_beta_rate_radps;
+    assert!(
+        (rep.upper_radps - (0.2 + 0.3 * DEG + c2)).abs() < 0.02 * DEG,
+        "{rep:?}"
+    );
+    // An offset beyond what an IMU's can make of it (5 deg/s) is learnt only up to that:
+    // 1.5 deg/s + 0.45 m/s2 / 20 m/s.
+    let far = motion(0.2 + 5.0 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+    let mut f = Envelope::default();
+    settle(&mut f, &p, &far, 2000);
+    let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / 20.0;
+    let rate = f.report().beta_rate_radps;
+    assert!((rate - (-5.0 * DEG + max)).abs() < 1e-4, "{rate} {max}");
+}
+
+#[test]
+fn a_slow_slide_is_not_learnt_and_not_washed_in() {
+    let p = ControllerParams {
+        envelope: true,
+        ..ControllerParams::default()
+    };
+    // A left turn in which the driver winds on steering (0.5 deg/s of road-wheel angle)
+    // while the car slides outward at 0.2 deg/s, inside the bias band; the tire model
+    // says the sideslip stays at -2 deg. Not steady: no offset is learnt, and the
+    // estimate does not pull the sideslip back in: it integrates the slide.
+    let mut e = Envelope::default();
+    let mut m = motion(0.2 + 0.2 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG);
+    m.beta_est_rad = -2.0 * DEG;
+    // Start on the estimate.
+    settle(&mut e, &p, &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG), 2000);
+    for _ in 0..1000 {
+        m.delta_rad += 0.005 * 0.5 * DEG;
+        e.limit(&p, m.r_radps, &m, 0.005);
+    }
+    let beta = e.report().beta_rad;
+    // 5 s at -0.2 deg/s from -2 deg is -3 deg. The steady check needs about 0.4 s to see
+    // the ramp start (0.15 deg between its averages), and takes that long for steady: the
+    // offset learnt and the pull onto the estimate meanwhile cost about half of the slide
+    // (measured -2.50 deg). A slide that starts from a long steady turn without any change
+    // of steering is seen late; one the driver steers against is not learnt.
+    assert!(
+        beta < -2.45 * DEG && beta > -3.0 * DEG,
+        "{}",
+        beta.to_degrees()
+    );
+    // An estimate further out than the integral does pull it out (the washout's 6 s).
+    let mut out = Envelope::default();
+    settle(
+        &mut out,
+        &p,
+        &motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG),
+        2000,
+    );
+    let mut m = motion(0.2, 4.0, -4.0 * DEG, -2.0 * DEG);
+    for _ in 0..200 {
+        m.delta_rad += 0.005 * 0.5 * DEG;
+        out.limit(&p, m.r_radps, &m, 0.005);
+    }
+    let beta = out.report().beta_rad;
+    assert!(
+        beta < -2.2 * DEG && beta > -2.5 * DEG,
+        "{}",
+        beta.to_degrees()
+    );
+}
+
+#[test]
+fn the_reference_stays_within_reach_of_the_yaw_rate() {
+    let p = params();
+    let mut e = Envelope::default();
+    // Understeer with room in the sideslip band, but only 0.05 rad/s of reach.
+    let m = Motion {
+        reach_radps: 0.05,
+        ..motion(0.15, 4.0, 0.0, -2.0 * DEG)
+    };
+    assert!((e.limit(&p, 0.4, &m, 0.005) - 0.2).abs() < 1e-12);
+    // A slide whose band lies beyond the reach: its near edge, r - reach.
+    let m = Motion {
+        reach_radps: 0.05,
+        ..motion(0.4, 4.0, -15.0 * DEG, -2.0 * DEG)
+    };
+    assert!((e.limit(&p, 0.4, &m, 0.005) - 0.35).abs() < 1e-12);
+}
