@@ -93,7 +93,11 @@ pub fn dbc_parse(data: &[u8]) {
         let e = e.to_string();
         assert!(e.starts_with("fuzz.dbc: "), "{e}");
     };
-    let lenient = Network::parse_lenient(&text, "fuzz.dbc");
+    // One parse, both loads (the parse is nearly all of a load's cost).
+    let (lenient, strict) = match Network::parse_both(&text, "fuzz.dbc") {
+        Ok(loads) => loads,
+        Err(e) => return names_file(&e),
+    };
     match &lenient {
         Ok((net, warnings)) => {
             warnings.iter().for_each(|w| names_file(w));
@@ -101,7 +105,7 @@ pub fn dbc_parse(data: &[u8]) {
         }
         Err(e) => names_file(e),
     }
-    let net = match Network::parse(&text, "fuzz.dbc") {
+    let net = match strict {
         Ok(net) => net,
         Err(e) => return names_file(&e),
     };

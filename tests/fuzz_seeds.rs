@@ -11,6 +11,9 @@ mod props;
 use std::fs;
 use std::path::Path;
 
+use tvgw::can::map::SignalMap;
+use tvgw::can::{DbcError, Network};
+
 /// Every file of `fuzz/seeds/<target>/` through `property`; at least `min` of them.
 fn replay(target: &str, min: usize, property: impl Fn(&[u8])) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -44,7 +47,44 @@ fn candump_logs() {
 
 #[test]
 fn dbcs() {
-    replay("dbc_parse", 11, props::dbc_parse);
+    replay("dbc_parse", 13, props::dbc_parse);
+    replay("dbc_parse", 13, both_loads_as_two);
+    // The seed of the whole network within the campaign's input limit (8 kB) compiles, and
+    // the map loads on it: the fuzzer starts from an input that reaches every check.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/dbc_parse");
+    let text = fs::read_to_string(dir.join("whole_network_short_comments.dbc")).expect("seed");
+    assert!(text.len() <= 8192, "{} bytes", text.len());
+    let net = Network::parse(&text, "seed.dbc").expect("compiles");
+    assert_eq!(net.messages.len(), Network::embedded().messages.len());
+    SignalMap::embedded(&net).expect("the map loads");
+}
+
+/// `Network::parse_both` (the property's one parse) gives what the two loads give.
+fn both_loads_as_two(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    let show = |r: Result<&Network, &DbcError>| match r {
+        Ok(n) => format!(
+            "{:?}",
+            n.messages.iter().map(|m| (m.id, m.len)).collect::<Vec<_>>()
+        ),
+        Err(e) => e.to_string(),
+    };
+    let lenient = Network::parse_lenient(&text, "f.dbc");
+    let strict = Network::parse(&text, "f.dbc");
+    match Network::parse_both(&text, "f.dbc") {
+        Err(e) => {
+            assert_eq!(lenient.err().map(|l| l.to_string()), Some(e.to_string()));
+            assert_eq!(strict.err().map(|l| l.to_string()), Some(e.to_string()));
+        }
+        Ok((lax, strict_too)) => {
+            let warnings = |r: &Result<(Network, Vec<_>), DbcError>| match r {
+                Ok((n, w)) => format!("{} {w:?}", show(Ok(n))),
+                Err(e) => show(Err(e)),
+            };
+            assert_eq!(warnings(&lax), warnings(&lenient));
+            assert_eq!(show(strict_too.as_ref()), show(strict.as_ref()));
+        }
+    }
 }
 
 #[test]

@@ -140,6 +140,32 @@ impl<'a> Context<'a> {
     }
 }
 
+/// Both loads of one DBC text: the lenient ([`Network::parse_lenient`]) and the strict
+/// ([`Network::parse`]).
+pub type BothLoads = (
+    Result<(Network, Vec<DbcWarning>), DbcError>,
+    Result<Network, DbcError>,
+);
+
+impl Network {
+    /// Both loads from one parse. Errors when the text does not parse, as both loads then
+    /// do. For a caller comparing the two (the fuzz property), which would otherwise pay the
+    /// parse, most of a load's cost, twice.
+    pub fn parse_both(text: &str, source: &str) -> Result<BothLoads, DbcError> {
+        let dbc = syntax(text, source)?;
+        let strict = compile(&dbc, source, false).map(|(n, _)| n);
+        Ok((compile(&dbc, source, true), strict))
+    }
+}
+
+/// The syntax tree of DBC text; `file` names it in the error.
+pub(crate) fn syntax(text: &str, file: &str) -> Result<Dbc, DbcError> {
+    Dbc::try_from(text).map_err(|e| DbcError::Parse {
+        file: file.to_string(),
+        detail: e.to_string(),
+    })
+}
+
 /// Compile a parsed DBC; `file` names it in errors. With `lenient`, messages that cannot be
 /// compiled are skipped (see the module documentation) and listed in the warnings.
 pub(crate) fn compile(

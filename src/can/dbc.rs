@@ -392,10 +392,7 @@ impl Network {
         source: &str,
         lenient: bool,
     ) -> Result<(Network, Vec<DbcWarning>), DbcError> {
-        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| DbcError::Parse {
-            file: source.to_string(),
-            detail: e.to_string(),
-        })?;
+        let dbc = super::compile::syntax(text, source)?;
         super::compile::compile(&dbc, source, lenient)
     }
 
