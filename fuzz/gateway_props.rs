@@ -59,10 +59,12 @@ const MAX_MSGS: usize = 32;
 const CYCLE_US: u64 = 5_000;
 const PHASE_US: u64 = 500;
 /// [cycles] how long a wheel speed stays in the band a motor speed is checked against: the
-/// motor status's 20 ms period over the 5 ms cycle, plus the current cycle, as
-/// `Gateway::new` sizes its `WheelHistory`. A wheel-speed value fault widens that band, so
-/// for that long a motor-speed offset may pass the cross-check (`safety::plausibility`).
-const WHEEL_BAND_CYCLES: u64 = 5;
+/// cycle it arrives in and the `WheelHistory` after it, which `Gateway::new` sizes as the
+/// motor status's 20 ms period over the 5 ms cycle plus the cycle a frame may wait (5): a
+/// motor speed can be up to 24.5 ms old, so six samples span it. A wheel-speed value fault
+/// widens that band, so for that long a motor-speed offset may pass the cross-check
+/// (`safety::plausibility`).
+const WHEEL_BAND_CYCLES: u64 = 6;
 /// Largest number of cycles one input drives: an execution stays cheap, and still spans
 /// a fault, its detection and the recovery window after it.
 pub const MAX_CYCLES: u32 = 160;
