@@ -65,14 +65,15 @@ const STEADY_FAST_S: f64 = 0.2;
 const STEADY_SLOW_S: f64 = 1.0;
 /// [rad/s], [m/s2], [rad], [rad] how far the fast and slow averages of the yaw rate, the
 /// lateral acceleration, the road-wheel angle and the estimator's sideslip may differ in a
-/// steady turn (1 deg/s, 0.3 m/s2, 0.15 deg, 0.1 deg: rates of about 1.2 deg/s2,
-/// 0.4 m/s3, 0.2 deg/s and 0.12 deg/s; tighter, a circle still settling after its turn-in
-/// was not steady for 4 s and a 1.7 deg/s offset drifted the sideslip by 6 deg).
-const STEADY_R_RADPS: f64 = 0.0175;
+/// steady turn (0.5 deg/s, 0.2 m/s2, 0.05 deg, 0.1 deg: rates of about 0.6 deg/s2,
+/// 0.25 m/s3, 0.06 deg/s and 0.12 deg/s). Looser ones (1 deg/s, 0.3 m/s2, 0.15 deg, with
+/// a 0.5 s pull) also catch a circle still settling after its turn-in, which these see as
+/// steady only after 4 s, but raise the ISO 7401 sweep's resonance to 1.09.
+const STEADY_R_RADPS: f64 = 0.0087;
 /// See [`STEADY_R_RADPS`].
-const STEADY_AY_MPS2: f64 = 0.3;
+const STEADY_AY_MPS2: f64 = 0.2;
 /// See [`STEADY_R_RADPS`].
-const STEADY_DELTA_RAD: f64 = 0.0026;
+const STEADY_DELTA_RAD: f64 = 0.00087;
 /// See [`STEADY_R_RADPS`].
 const STEADY_BETA_RAD: f64 = 0.00175;
 /// [m/s2] and the forward speed steady (|du/dt| below this).
@@ -85,7 +86,7 @@ const TURN_LEARN_S: f64 = 1.0;
 /// [s] time constant of the pull towards the estimator's sideslip in a steady turn (the
 /// washout's own, `envelope_washout_s`, elsewhere): the kinematic integral carries no
 /// information there, and what it drifted by before the offset was learnt goes.
-const STEADY_PULL_S: f64 = 0.5;
+const STEADY_PULL_S: f64 = 1.5;
 /// [rad/s], [m/s2] the largest yaw-rate and lateral-acceleration offsets the learnt rate
 /// offset may stand for (1.5x a healthy IMU's 1 deg/s and 0.3 m/s2): what a slow slide
 /// could still make of it in a steady-looking turn stays within this.

@@ -260,13 +260,11 @@ fn a_slow_slide_is_not_learnt_and_not_washed_in() {
         e.limit(&p, m.r_radps, &m, 0.005);
     }
     let beta = e.report().beta_rad;
-    // 5 s at -0.2 deg/s from -2 deg is -3 deg. The steady check needs about 0.4 s to see
-    // the ramp start (0.15 deg between its averages), and takes that long for steady: the
-    // offset learnt and the pull onto the estimate meanwhile cost about half of the slide
-    // (measured -2.50 deg). A slide that starts from a long steady turn without any change
-    // of steering is seen late; one the driver steers against is not learnt.
+    // 5 s at -0.2 deg/s from -2 deg is -3 deg. The steady check needs about 0.2 s to see
+    // the ramp start, and takes that long for steady: the offset learnt meanwhile
+    // (0.2 deg/s over 0.2 s of its 1 s time constant) costs a quarter of the slide.
     assert!(
-        beta < -2.45 * DEG && beta > -3.0 * DEG,
+        beta < -2.7 * DEG && beta > -3.0 * DEG,
         "{}",
         beta.to_degrees()
     );
