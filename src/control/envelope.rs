@@ -57,6 +57,42 @@ const STRAIGHT_R_RADPS: f64 = 0.03;
 const STRAIGHT_DELTA_RAD: f64 = 0.0035;
 /// [s] time constant of the straight-ahead bias learning.
 const BIAS_LEARN_S: f64 = 0.5;
+/// [s] time constants of the steady-turn check's two low-passes: the car is steady when
+/// every signal's fast and slow averages agree (their difference is about the signal's rate
+/// times the difference of the two).
+const STEADY_FAST_S: f64 = 0.2;
+/// See [`STEADY_FAST_S`].
+const STEADY_SLOW_S: f64 = 1.0;
+/// [rad/s], [m/s2], [rad], [rad] how far the fast and slow averages of the yaw rate, the
+/// lateral acceleration, the road-wheel angle and the estimator's sideslip may differ in a
+/// steady turn (0.5 deg/s, 0.2 m/s2, 0.05 deg, 0.1 deg: rates of about 0.6 deg/s2,
+/// 0.25 m/s3, 0.06 deg/s and 0.12 deg/s). Looser ones (1 deg/s, 0.3 m/s2, 0.15 deg, with
+/// a 0.5 s pull) also catch a circle still settling after its turn-in, which these see as
+/// steady only after 4 s, but raise the ISO 7401 sweep's resonance to 1.09.
+const STEADY_R_RADPS: f64 = 0.0087;
+/// See [`STEADY_R_RADPS`].
+const STEADY_AY_MPS2: f64 = 0.2;
+/// See [`STEADY_R_RADPS`].
+const STEADY_DELTA_RAD: f64 = 0.00087;
+/// See [`STEADY_R_RADPS`].
+const STEADY_BETA_RAD: f64 = 0.00175;
+/// [m/s2] and the forward speed steady (|du/dt| below this).
+const STEADY_DU_MPS2: f64 = 0.3;
+/// [s] how long the turn must have been steady before its sideslip rate is taken for the
+/// sensors' offset.
+const STEADY_HOLD_S: f64 = 0.5;
+/// [s] time constant of the steady-turn offset learning.
+const TURN_LEARN_S: f64 = 1.0;
+/// [s] time constant of the pull towards the estimator's sideslip in a steady turn (the
+/// washout's own, `envelope_washout_s`, elsewhere): the kinematic integral carries no
+/// information there, and what it drifted by before the offset was learnt goes.
+const STEADY_PULL_S: f64 = 1.5;
+/// [rad/s], [m/s2] the largest yaw-rate and lateral-acceleration offsets the learnt rate
+/// offset may stand for (1.5x a healthy IMU's 1 deg/s and 0.3 m/s2): what a slow slide
+/// could still make of it in a steady-looking turn stays within this.
+const MAX_R_BIAS_RADPS: f64 = 0.026;
+/// See [`MAX_R_BIAS_RADPS`].
+const MAX_AY_BIAS_MPS2: f64 = 0.45;
 
 /// The envelope's state: the kinematic sideslip.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -66,10 +102,54 @@ pub struct Envelope {
     /// [rad/s] the sideslip rate, low-passed (what the washout decision reads: a bias is
     /// steady, the sensors' noise is not).
     rate_lp_radps: f64,
-    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight.
+    /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight or
+    /// turns steadily.
     rate_bias_radps: f64,
+    /// The steady-turn check.
+    steady: Steady,
     /// What the last cycle did.
     last: EnvelopeReport,
+}
+
+/// Whether the car turns steadily: in a steady state the true sideslip rate is zero
+/// (a_y = u r), so what the sensors show then is their offset, in a turn as straight ahead.
+/// A slide is not steady: the sideslip grows, so the yaw rate, the lateral acceleration or
+/// the estimator's tire-model sideslip moves with it, and the driver steers against it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Steady {
+    /// Fast averages of r, a_y, delta, the estimator's beta.
+    fast: [f64; 4],
+    /// Slow averages of the same.
+    slow: [f64; 4],
+    /// [s] how long the fast and slow averages have agreed.
+    held_s: f64,
+    /// The averages have a first sample.
+    primed: bool,
+}
+
+impl Steady {
+    /// [s] how long the car has been steady, after this cycle's motion `m`.
+    fn update(&mut self, m: &Motion, dt: f64) -> f64 {
+        let x = [m.r_radps, m.ay_mps2, m.delta_rad, m.beta_est_rad];
+        if !self.primed {
+            (self.fast, self.slow, self.primed) = (x, x, true);
+        }
+        let (kf, ks) = ((dt / STEADY_FAST_S).min(1.0), (dt / STEADY_SLOW_S).min(1.0));
+        let tol = [
+            STEADY_R_RADPS,
+            STEADY_AY_MPS2,
+            STEADY_DELTA_RAD,
+            STEADY_BETA_RAD,
+        ];
+        let mut steady = m.du_dt_mps2.abs() < STEADY_DU_MPS2;
+        for i in 0..4 {
+            self.fast[i] += kf * (x[i] - self.fast[i]);
+            self.slow[i] += ks * (x[i] - self.slow[i]);
+            steady &= (self.fast[i] - self.slow[i]).abs() < tol[i];
+        }
+        self.held_s = if steady { self.held_s + dt } else { 0.0 };
+        self.held_s
+    }
 }
 
 /// What the envelope did in one cycle.
@@ -148,8 +228,10 @@ fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
 }
 
 /// The band [lower, upper] on r_d of the phase plane for the sideslip `beta` [rad] and the
-/// motion `m`, both edges (before the one-sided rule and the reach).
-fn phase_band(p: &ControllerParams, m: &Motion, beta: f64) -> (f64, f64) {
+/// motion `m`, both edges (before the one-sided rule and the reach). `offset` [rad/s] is the
+/// sensors' sideslip-rate offset: the band bounds the true beta' = a_y / u - r, and with
+/// the measured a_y and r that is their a_y / u - r less the offset.
+fn phase_band(p: &ControllerParams, m: &Motion, beta: f64, offset: f64) -> (f64, f64) {
     // The sideslip rate the tires can make, and take back, scales with the friction the
     // car has shown (plus a margin, capped at the dry road's).
     let c2 = p.envelope_beta_rate_radps * m.mu_reach.clamp(0.3, 1.0);
@@ -162,7 +244,7 @@ fn phase_band(p: &ControllerParams, m: &Motion, beta: f64) -> (f64, f64) {
         )
     };
     let e = beta - m.beta_lin_rad;
-    let kinematic = m.ay_mps2 / m.u_mps;
+    let kinematic = m.ay_mps2 / m.u_mps - offset;
     // beta' >= -A(e) and beta' <= A(-e): r_d <= a_y / u + A(e), r_d >= a_y / u - A(-e).
     let mut upper = kinematic + allow(e);
     let mut lower = kinematic - allow(-e);
@@ -188,6 +270,52 @@ impl Envelope {
         &self.last
     }
 
+    /// The kinematic sideslip's step for the motion `m` over `dt` [s] (the offsets learnt,
+    /// the rate integrated, the washout); its rate [rad/s], offset removed.
+    fn update_sideslip(&mut self, p: &ControllerParams, m: &Motion, dt: f64) -> f64 {
+        let washout = (dt / p.envelope_washout_s).min(1.0);
+        // beta' = v' / u - v u' / u^2 with v' = a_y - u r (small angles).
+        let raw = m.ay_mps2 / m.u_mps - m.r_radps;
+        // Straight ahead the true rate is zero: what the sensors show then is their bias.
+        let straight = m.ay_mps2.abs() < STRAIGHT_AY_MPS2
+            && m.r_radps.abs() < STRAIGHT_R_RADPS
+            && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
+        let steady_s = self.steady.update(m, dt);
+        let steady = steady_s >= STEADY_HOLD_S;
+        if straight {
+            self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+        } else if steady {
+            // In a steady turn too (a long corner has no straight to learn on), bounded by
+            // what an IMU's offsets can make of the rate at this speed.
+            let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / m.u_mps.abs();
+            self.rate_bias_radps += (dt / TURN_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
+            self.rate_bias_radps = self.rate_bias_radps.clamp(-max, max);
+        }
+        let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
+        self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
+        // In a turn, outside a steady state, the estimate may pull the sideslip outward
+        // (towards more slide) but not back in: a slow slide at a bias's rate, which the
+        // tire model misses at the limit (its slope is gone there), is not washed out onto
+        // the model's smaller sideslip.
+        let turn = m.ay_mps2.signum();
+        let outward = (m.beta_est_rad - self.beta_kin_rad) * turn <= 0.0;
+        let in_turn = m.ay_mps2.abs() >= STRAIGHT_AY_MPS2;
+        let leak = if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps {
+            0.0
+        } else if steady {
+            washout.max((dt / STEADY_PULL_S).min(1.0))
+        } else if outward || !in_turn {
+            washout
+        } else {
+            0.0
+        };
+        // A complementary filter: the kinematic rate integrated, pulled towards the
+        // estimator's sideslip only while the rate is a bias's (and, in a turn, outside a
+        // steady state, only outward).
+        self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        rate
+    }
+
     /// [rad/s] the reference `r_d` clamped to the band for the motion `m`, over a cycle of
     /// `dt` [s]. Below `min_control_speed_mps` (or with the envelope off) `r_d` passes and
     /// the kinematic sideslip decays.
@@ -198,32 +326,14 @@ impl Envelope {
             self.last = EnvelopeReport::default();
             return r_d;
         }
-        // beta' = v' / u - v u' / u^2 with v' = a_y - u r (small angles).
-        let raw = m.ay_mps2 / m.u_mps - m.r_radps;
-        // Straight ahead the true rate is zero: what the sensors show then is their bias.
-        let straight = m.ay_mps2.abs() < STRAIGHT_AY_MPS2
-            && m.r_radps.abs() < STRAIGHT_R_RADPS
-            && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
-        if straight {
-            self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
-        }
-        let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
-        self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
-        let leak = if self.rate_lp_radps.abs() <= p.envelope_bias_rate_radps {
-            washout
-        } else {
-            0.0
-        };
-        // A complementary filter: the kinematic rate integrated, pulled towards the
-        // estimator's sideslip only while the car is in a steady state.
-        self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        let rate = self.update_sideslip(p, m, dt);
         let beta = self.beta_kin_rad;
-        let (mut lower, mut upper) = phase_band(p, m, beta);
+        let turn = m.ay_mps2.signum();
+        let (mut lower, mut upper) = phase_band(p, m, beta, self.rate_bias_radps);
         // In a turn, only the edge on the slide's side is kept: it holds off and takes back
         // an outward slide. The other edge would hold the yaw rate up at a_y / u - c2 while a
         // slide comes back, or ask for more yaw into the turn than the car has: the envelope
         // never adds yaw the reference did not ask for (docs/stability.md, "One-sided").
-        let turn = m.ay_mps2.signum();
         if m.ay_mps2.abs() >= STRAIGHT_AY_MPS2 {
             if turn > 0.0 {
                 lower = f64::NEG_INFINITY;
@@ -260,223 +370,4 @@ impl Envelope {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn params() -> ControllerParams {
-        ControllerParams {
-            envelope: true,
-            envelope_beta_rate_radps: 2f64.to_radians(),
-            envelope_beta_margin_rad: 1f64.to_radians(),
-            envelope_washout_s: 1.0,
-            envelope_bias_rate_radps: 0.5f64.to_radians(),
-            ..ControllerParams::default()
-        }
-    }
-
-    fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
-        Motion {
-            u_mps: 20.0,
-            r_radps: r,
-            ay_mps2: ay,
-            du_dt_mps2: 0.0,
-            delta_rad: 0.05,
-            beta_est_rad: beta,
-            beta_lin_rad: beta_lin,
-            reach_radps: f64::INFINITY,
-            mu_reach: 1.0,
-        }
-    }
-
-    const DEG: f64 = std::f64::consts::PI / 180.0;
-
-    #[test]
-    fn linear_sideslip_by_hand() {
-        // m 2000, lf 1.2, lr 1.6, rear axle 100 kN/rad; a_y 4 m/s2 at 20 m/s:
-        // 1.6 * 4 / 400 - 2000 * 1.2 * 4 / (2.8 * 100000) = 0.016 - 0.034286.
-        let b = linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, 4.0, 20.0);
-        assert!((b - (0.016 - 9600.0 / 280_000.0)).abs() < 1e-12, "{b}");
-        assert_eq!(linear_sideslip(2000.0, 1.2, 1.6, 100_000.0, -4.0, 20.0), -b);
-    }
-
-    /// `n` cycles of `m` (the complementary filter settles on a steady motion).
-    fn settle(e: &mut Envelope, p: &ControllerParams, m: &Motion, n: usize) {
-        for _ in 0..n {
-            e.limit(p, m.r_radps, m, 0.005);
-        }
-    }
-
-    #[test]
-    fn allowance_by_hand() {
-        // c2 2 deg/s, dbeta 1 deg, c1 2 1/s.
-        let (c2, db, c1) = (2.0 * DEG, 1.0 * DEG, 2.0);
-        assert_eq!(allowance(0.5 * DEG, c2, db, c1), c2);
-        assert_eq!(allowance(0.0, c2, db, c1), c2);
-        assert!((allowance(-0.5 * DEG, c2, db, c1) - 1.0 * DEG).abs() < 1e-15);
-        assert!(allowance(-DEG, c2, db, c1).abs() < 1e-15);
-        // 2 deg past the margin: 2 * (-1 deg) per second back.
-        assert!((allowance(-2.0 * DEG, c2, db, c1) + 2.0 * DEG).abs() < 1e-15);
-    }
-
-    #[test]
-    fn inside_the_band_the_reference_passes() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Steady left turn at the linear car's sideslip: once the filter has settled on it,
-        // the band is a_y / u +- c2 (2 deg/s).
-        let m = motion(0.2, 4.0, -2.0 * DEG, -2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        assert_eq!(e.limit(&p, 0.21, &m, 0.005), 0.21);
-        let rep = *e.report();
-        assert!(!rep.active);
-        assert!((rep.beta_rad + 2.0 * DEG).abs() < 1e-5, "{rep:?}");
-        assert!(
-            (rep.upper_radps - (0.2 + 2.0 * DEG)).abs() < 1e-5,
-            "{rep:?}"
-        );
-        // In a left turn the lower edge is dropped (one-sided: it could only hold the yaw
-        // rate up); the mirror image keeps the lower edge and drops the upper one.
-        assert_eq!(rep.lower_radps, f64::NEG_INFINITY, "{rep:?}");
-        let mut e = Envelope::default();
-        let m = motion(-0.2, -4.0, 2.0 * DEG, 2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        assert_eq!(e.limit(&p, -0.21, &m, 0.005), -0.21);
-        let rep = *e.report();
-        assert_eq!(rep.upper_radps, f64::INFINITY, "{rep:?}");
-        assert!(
-            (rep.lower_radps - (-0.2 - 2.0 * DEG)).abs() < 1e-5,
-            "{rep:?}"
-        );
-    }
-
-    #[test]
-    fn past_the_linear_cars_sideslip_the_reference_is_below_the_yaw_rate() {
-        let p = params();
-        // Oversteer in a left turn, settled: beta -6 deg where the linear car runs at -2,
-        // 3 deg past the margin; upper = a_y / u + c1 (-3 deg) = 0.2 - 6 deg: a clockwise
-        // demand below the yaw rate.
-        let mut e = Envelope::default();
-        let m = motion(0.2, 4.0, -6.0 * DEG, -2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        let r = e.limit(&p, 0.3, &m, 0.005);
-        assert!((r - (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
-        assert!(r < m.r_radps && e.report().active);
-        // Mirror image: a right turn.
-        let mut e = Envelope::default();
-        let m = motion(-0.2, -4.0, 6.0 * DEG, 2.0 * DEG);
-        settle(&mut e, &p, &m, 2000);
-        let r = e.limit(&p, -0.3, &m, 0.005);
-        assert!((r + (0.2 - 6.0 * DEG)).abs() < 1e-5, "{r}");
-        // Less sideslip than the linear car, 1 deg past the margin: in a turn only the slide
-        // side's edge is kept, so nothing asks the car to rotate into the turn beyond the
-        // reference (r_d 0.15 passes), and the upper edge is a_y / u + c2.
-        let mut u = Envelope::default();
-        let m = motion(0.2, 4.0, 0.0, -2.0 * DEG);
-        settle(&mut u, &p, &m, 2000);
-        assert_eq!(u.limit(&p, 0.15, &m, 0.005), 0.15);
-        assert!(u.report().lower_radps == f64::NEG_INFINITY);
-        for r_d in [0.3, 0.4] {
-            assert!((u.limit(&p, r_d, &m, 0.005) - (0.2 + 2.0 * DEG)).abs() < 1e-6);
-        }
-        // A slide coming back (beta' > 0 in a left turn, the yaw rate well below a_y / u) is
-        // not held up: the reference 0 passes.
-        let mut back = Envelope::default();
-        let m = motion(0.05, 4.0, -6.0 * DEG, -2.0 * DEG);
-        settle(&mut back, &p, &Motion { r_radps: 0.2, ..m }, 2000);
-        assert_eq!(back.limit(&p, 0.0, &m, 0.005), 0.0);
-        // Straight ahead (|a_y| under 0.5 m/s2) both edges stay.
-        let mut s = Envelope::default();
-        let m = motion(0.1, 0.2, 0.0, 0.0);
-        settle(&mut s, &p, &m, 2000);
-        assert!(s.report().lower_radps.is_finite() && s.report().upper_radps.is_finite());
-    }
-
-    #[test]
-    fn a_slide_the_estimator_misses_is_integrated_from_the_sensors() {
-        let p = params();
-        let mut e = Envelope::default();
-        // The estimator says beta 0 while the yaw rate runs 0.1 rad/s ahead of a_y / u for
-        // 0.5 s: the kinematic sideslip reaches -0.1 * 0.5, no washout (a slide).
-        let m = motion(0.3, 4.0, 0.0, 0.0);
-        for _ in 0..100 {
-            e.limit(&p, 0.3, &m, 0.005);
-        }
-        assert!(
-            (e.report().beta_rad + 0.05).abs() < 1e-4,
-            "{:?}",
-            e.report()
-        );
-        assert!(e.report().active);
-        // A sideslip rate of a bias's size (0.3 deg/s) washes out: at most rate * T.
-        let mut b = Envelope::default();
-        let biased = motion(0.2 + 0.3 * DEG, 4.0, 0.0, 0.0);
-        for _ in 0..2000 {
-            b.limit(&p, 0.2, &biased, 0.005);
-        }
-        assert!((b.report().beta_rad + 0.3 * DEG).abs() < 1e-4);
-        // Off, or below the control speed: the reference passes.
-        let off = ControllerParams {
-            envelope: false,
-            ..p.clone()
-        };
-        assert_eq!(e.limit(&off, 0.3, &m, 0.005), 0.3);
-        let slow = Motion { u_mps: 1.0, ..m };
-        assert_eq!(e.limit(&p, 0.3, &slow, 0.005), 0.3);
-        e.reset();
-        assert_eq!(e.report(), &EnvelopeReport::default());
-    }
-
-    #[test]
-    fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Straight ahead with a yaw-rate bias of 0.3 deg/s: the sensors show beta' = -0.3
-        // deg/s; learnt as their offset, the rate the envelope reads goes to zero.
-        let straight = Motion {
-            delta_rad: 0.0,
-            ..motion(0.3 * DEG, 0.0, 0.0, 0.0)
-        };
-        settle(&mut e, &p, &straight, 1000);
-        assert!(e.report().beta_rate_radps.abs() < 1e-6, "{:?}", e.report());
-        // A left turn in which the car slides outward past the linear car's sideslip
-        // (beta' -0.02 rad/s for 0.3 s): no reference above the yaw rate it has.
-        let mut s = Envelope::default();
-        let m = motion(0.22, 4.0, 0.0, 0.0);
-        for _ in 0..60 {
-            s.limit(&p, 0.35, &m, 0.005);
-        }
-        assert!((s.limit(&p, 0.35, &m, 0.005) - m.r_radps).abs() < 1e-12);
-        let off = ControllerParams {
-            envelope_no_push_while_sliding: false,
-            ..p.clone()
-        };
-        let mut t = Envelope::default();
-        for _ in 0..60 {
-            t.limit(&off, 0.35, &m, 0.005);
-        }
-        // Without that rule, early in the slide the band still allows a push.
-        assert!(
-            t.limit(&off, 0.35, &m, 0.005) > m.r_radps,
-            "{:?}",
-            t.report()
-        );
-    }
-
-    #[test]
-    fn the_reference_stays_within_reach_of_the_yaw_rate() {
-        let p = params();
-        let mut e = Envelope::default();
-        // Understeer with room in the sideslip band, but only 0.05 rad/s of reach.
-        let m = Motion {
-            reach_radps: 0.05,
-            ..motion(0.15, 4.0, 0.0, -2.0 * DEG)
-        };
-        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.2).abs() < 1e-12);
-        // A slide whose band lies beyond the reach: its near edge, r - reach.
-        let m = Motion {
-            reach_radps: 0.05,
-            ..motion(0.4, 4.0, -15.0 * DEG, -2.0 * DEG)
-        };
-        assert!((e.limit(&p, 0.4, &m, 0.005) - 0.35).abs() < 1e-12);
-    }
-}
+mod tests;

@@ -121,6 +121,8 @@ pub struct Estimator {
     ax_f: f64,
     ay_f: f64,
     friction: FrictionObserver,
+    /// [s] how long the lateral acceleration has been below the bias-learning level.
+    bias_level_held_s: f64,
     est: Estimate,
 }
 
@@ -146,6 +148,10 @@ impl FrictionObserver {
 
 /// [-] |ay| / (mu g) below which the lateral accelerometer bias is learnt.
 const BIAS_LEARNING_LEVEL: f64 = 0.3;
+/// [s] how long |ay| must have stayed below that level: a dip of the lateral acceleration
+/// (the friction dropping under a cornering car, a restart in the middle of a slide) is not
+/// a stretch inside the linear range, and its model error is not bias.
+const BIAS_LEARNING_HOLD_S: f64 = 0.5;
 
 /// Fiala (brush) lateral force of one axle and its slope: cornering stiffness `c` [N/rad],
 /// load `fz` [N], friction `mu`, slip angle `alpha` [rad]. F = mu Fz (1 - (1 - s)^3) sign(a),
@@ -215,6 +221,7 @@ impl Estimator {
             ax_f: 0.0,
             ay_f: 0.0,
             friction: FrictionObserver::default(),
+            bias_level_held_s: 0.0,
             est: Estimate::default(),
         }
     }
@@ -396,7 +403,12 @@ impl Estimator {
         let level = (inp.ay_mps2 - self.xv[1]).abs() / (mu * p.mu_y_scale * G);
         // The bias is learnt only well inside the linear range; above it, it is held
         // (no process noise, no gain) so that tire-model error is not read as bias.
-        let learn_bias = level < BIAS_LEARNING_LEVEL;
+        self.bias_level_held_s = if level < BIAS_LEARNING_LEVEL {
+            self.bias_level_held_s + dt
+        } else {
+            0.0
+        };
+        let learn_bias = self.bias_level_held_s >= BIAS_LEARNING_HOLD_S;
         let qbv = if learn_bias { qb } else { 0.0 };
         self.pv = fv * self.pv * fv.transpose() + Matrix2::new(qv, 0.0, 0.0, qbv);
         let v0 = self.xv[0];
@@ -425,136 +437,4 @@ impl Estimator {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::vehicle::VehicleParams;
-
-    #[test]
-    fn fiala_by_hand() {
-        // C = 200 kN/rad, Fz = 10 kN, mu 1: alpha_sl = 3 * 10000 / 200000 = 0.15 rad.
-        let (f, d) = fiala(200_000.0, 10_000.0, 1.0, 0.0);
-        assert_eq!((f, d), (0.0, 200_000.0));
-        // alpha = 0.05: s = 1/3, F = 10000 (1 - (2/3)^3) = 7037.04, slope C (2/3)^2.
-        let (f, d) = fiala(200_000.0, 10_000.0, 1.0, -0.05);
-        assert!((f + 10_000.0 * (1.0 - (8.0 / 27.0))).abs() < 1e-9);
-        assert!((d - 200_000.0 * 4.0 / 9.0).abs() < 1e-9);
-        assert_eq!(fiala(200_000.0, 10_000.0, 1.0, 0.2), (10_000.0, 0.0));
-    }
-
-    #[test]
-    fn straight_and_steady_by_hand() {
-        let vp = VehicleParams::default();
-        let g = Geometry::new(&vp);
-        let mut e = Estimator::new(g, &ControllerParams::default());
-        let inp = Inputs {
-            dt_s: 0.005,
-            wheel_speed_radps: [50.0; 4],
-            motor_torque_nm: [70.0; 4],
-            ax_mps2: 0.0,
-            mu: Some(0.6),
-            ..Default::default()
-        };
-        for _ in 0..100 {
-            e.update(&inp, 0.005);
-        }
-        let est = e.estimate();
-        // u = omega R = 17.5 m/s; Fx = T / R = 200 N; static loads; no lateral force.
-        assert!((est.u_mps - 17.5).abs() < 1e-9);
-        assert!(est.v_mps.abs() < 1e-9);
-        for i in 0..4 {
-            assert!((est.fx_n[i] - 200.0).abs() < 1e-9);
-            assert!((est.fz_n[i] - g.static_load_n[i]).abs() < 1e-6);
-            assert!(est.fy_n[i].abs() < 1e-6);
-        }
-        // rho^2 = (200 / (0.6 Fz))^2 at the front.
-        let expect = (200.0 / (0.6 * g.static_load_n[0])).powi(2);
-        assert!((est.rho2[0] - expect).abs() < 1e-12);
-        assert!(est.mu_from_bus && est.mu == 0.6);
-    }
-
-    #[test]
-    fn friction_in_use_is_never_below_what_the_car_has_shown() {
-        let vp = VehicleParams::default();
-        let g = Geometry::new(&vp);
-        let turn = |ay: f64| {
-            let r = ay / 17.5;
-            let d = r * 0.8 / 0.35;
-            Inputs {
-                wheel_speed_radps: [50.0 - d, 50.0 + d, 50.0 - d, 50.0 + d],
-                ay_mps2: ay,
-                yaw_rate_radps: r,
-                mu: Some(0.3),
-                ..Default::default()
-            }
-        };
-        let p = ControllerParams::default();
-        let mut e = Estimator::new(g, &p);
-        // A 0.5 g turn for 0.5 s: the reported 0.3 is raised to what the car shows.
-        for _ in 0..100 {
-            e.update(&turn(0.5 * G), 0.005);
-        }
-        let shown = e.estimate().mu;
-        assert!((shown - 0.5).abs() < 0.02, "{shown}");
-        // Straight again: the shown friction decays at 0.2 per second, to the reported 0.3.
-        for _ in 0..200 {
-            e.update(&turn(0.0), 0.005);
-        }
-        let later = e.estimate().mu;
-        assert!((later - (shown - 0.2)).abs() < 0.02, "{later}");
-        for _ in 0..400 {
-            e.update(&turn(0.0), 0.005);
-        }
-        assert_eq!(e.estimate().mu, 0.3);
-        // Without the observer the reported value is used as it is.
-        let off = ControllerParams {
-            friction_observer: false,
-            ..p
-        };
-        let mut e = Estimator::new(g, &off);
-        for _ in 0..100 {
-            e.update(&turn(0.5 * G), 0.005);
-        }
-        assert_eq!(e.estimate().mu, 0.3);
-    }
-
-    #[test]
-    fn load_transfer_by_hand() {
-        let vp = VehicleParams::default();
-        let g = Geometry::new(&vp);
-        let mut e = Estimator::new(g, &ControllerParams::default());
-        // Constant ax = 2, ay = 4 for 0.3 s (the 15 Hz filters settle), with wheel speeds and
-        // yaw rate consistent with them so that the filters read no bias.
-        let mut w = 50.0;
-        let r = 4.0 / 17.5;
-        for _ in 0..60 {
-            w += 0.005 * 2.0 / 0.35;
-            let inp = Inputs {
-                wheel_speed_radps: [
-                    w - r * 0.8 / 0.35,
-                    w + r * 0.8 / 0.35,
-                    w - r * 0.8 / 0.35,
-                    w + r * 0.8 / 0.35,
-                ],
-                ax_mps2: 2.0,
-                ay_mps2: 4.0,
-                yaw_rate_radps: r,
-                ..Default::default()
-            };
-            e.update(&inp, 0.005);
-        }
-        let est = e.estimate();
-        // dFz_long = m h ax / (2 L) = 2270 * 0.647 * 2 / 5.71 = 514.4 N per wheel;
-        // dFz_lat,front = m h ay / w * Lr / L = 2270 * 0.647 * 4 / 1.6 * 1.505 / 2.855.
-        let m_h = 2270.0 * 0.647;
-        let dlong = m_h * 2.0 / (2.0 * 2.855);
-        let dlat_f = m_h * 4.0 / 1.6 * 1.505 / 2.855;
-        let expect_fl = g.static_load_n[0] - dlong - dlat_f;
-        assert!(
-            (est.fz_n[0] - expect_fl).abs() < 0.02 * expect_fl,
-            "{} vs {expect_fl}",
-            est.fz_n[0]
-        );
-        let total: f64 = est.fz_n.iter().sum();
-        assert!((total - g.weight_n()).abs() < 1e-6);
-    }
-}
+mod tests;
