@@ -343,6 +343,32 @@ mod tests {
         assert_eq!(r.torque_nm, t);
     }
 
+    /// `limited` (the frames the safety report counts as limited) names exactly the wheels
+    /// whose request differs from the proposal: by more than `EPS_NM` (less is rounding), or
+    /// from a NaN proposal.
+    #[test]
+    fn limited_names_exactly_the_wheels_the_guard_changed() {
+        let t = [300.0, 100.0, 300.0, 100.0];
+        let g = settled(t, 800.0, 20.0);
+        assert_eq!(g.clone().apply(t, 800.0, 20.0, DT).limited, 0);
+        let mut nan = t;
+        nan[2] = f64::NAN;
+        let r = g.clone().apply(nan, 800.0, 20.0, DT);
+        assert_eq!(r.torque_nm, [200.0; 4], "the even split of the target");
+        assert_eq!(r.limited, 0b1111, "the NaN wheel included");
+        for k in 0..4 {
+            for (d, want) in [
+                (EPS_NM, 0),
+                (EPS_NM.next_up(), 1 << k),
+                (-EPS_NM.next_up(), 1 << k),
+            ] {
+                let mut sent = [0.0; 4];
+                sent[k] = d;
+                assert_eq!(limited_wheels(&[0.0; 4], &sent), want, "wheel {k} by {d}");
+            }
+        }
+    }
+
     #[test]
     fn torque_limit_boundary_sweep() {
         let l = lim();

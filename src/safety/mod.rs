@@ -271,4 +271,47 @@ mod tests {
             assert_eq!(e.field, field, "{e}");
         }
     }
+
+    /// Each limit between fields is accepted at its boundary and refused one tick past it
+    /// (one representable step of the f64, one count), naming the field.
+    #[test]
+    fn every_relation_between_fields_holds_exactly_at_its_boundary() {
+        type Edit = fn(&mut SafetyParams, bool);
+        let cases: [(&str, Edit); 4] = [
+            ("safety.stale_after_periods", |p, past| {
+                p.stale_after_periods = if past { 1.0f64.next_down() } else { 1.0 }
+            }),
+            ("safety.counter_score_max", |p, past| {
+                p.counter_score_max = 255 + u32::from(past)
+            }),
+            ("safety.lr_diff_min_nm", |p, past| {
+                p.lr_diff_min_nm = p.lr_diff_max_nm;
+                if past {
+                    p.lr_diff_min_nm = p.lr_diff_min_nm.next_up();
+                }
+            }),
+            ("safety.lr_diff_max_nm", |p, past| {
+                p.lr_diff_max_nm = 4.0 * p.max_torque_nm;
+                if past {
+                    p.lr_diff_max_nm = p.lr_diff_max_nm.next_up();
+                }
+            }),
+        ];
+        for (field, edit) in cases {
+            let mut at = SafetyParams::default();
+            edit(&mut at, false);
+            assert_eq!(at.validate(), Ok(()), "{field} at its boundary");
+            let mut past = SafetyParams::default();
+            edit(&mut past, true);
+            let e = past.validate().unwrap_err();
+            assert_eq!(e.field, field, "{field} past its boundary: {e}");
+        }
+        // Zero is allowed where a field need only be non-negative.
+        let p = SafetyParams {
+            wheel_spread_rel: 0.0,
+            lr_diff_per_mps: 0.0,
+            ..SafetyParams::default()
+        };
+        assert_eq!(p.validate(), Ok(()));
+    }
 }

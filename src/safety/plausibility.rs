@@ -375,6 +375,45 @@ mod tests {
         assert!(check(&nominal(), &lim(), R).is_clear());
     }
 
+    /// Any finding, of either family, makes the inputs not clear.
+    #[test]
+    fn one_finding_of_either_family_is_not_clear() {
+        for bit in [group::WHEEL_SPEED, group::FRICTION] {
+            let range = Findings {
+                range: bit,
+                implausible: 0,
+            };
+            let cross = Findings {
+                range: 0,
+                implausible: bit,
+            };
+            assert!(!range.is_clear() && !cross.is_clear(), "{bit:#x}");
+        }
+        let mut i = nominal();
+        i.yaw_rate_radps = f64::NAN;
+        assert!(!check(&i, &lim(), R).is_clear());
+    }
+
+    /// Each group is a bit of its own: a finding on one group is never read as a finding on
+    /// another, nor lost as no finding at all.
+    #[test]
+    fn each_group_is_one_bit_of_its_own() {
+        let all = [
+            group::WHEEL_SPEED,
+            group::STEER,
+            group::YAW_RATE,
+            group::ACCEL,
+            group::DRIVER,
+            group::MOTOR_TORQUE,
+            group::MOTOR_SPEED,
+            group::FRICTION,
+        ];
+        for (k, g) in all.iter().enumerate() {
+            assert_eq!(g.count_ones(), 1, "group {k}");
+        }
+        assert_eq!(all.iter().fold(0, |m, g| m | g).count_ones(), 8);
+    }
+
     #[test]
     fn range_boundary_sweep_over_every_limit() {
         let l = lim();

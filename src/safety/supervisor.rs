@@ -430,6 +430,128 @@ mod tests {
         assert_eq!(v.faults, status::FAULT_GUARD | status::FAULT_CONTROLLER);
     }
 
+    /// A message with a counter, 10 ms cycle, after `frames` good frames from t = 0 and a
+    /// tick at `tick_us`.
+    fn message(frames: u32, tick_us: u64) -> RxCheck {
+        let p = SafetyParams::default();
+        let mut c = RxCheck::new(super::super::RxExpect {
+            len: 8,
+            period_us: 10_000,
+            counter_modulus: Some(16),
+            counter_step: 1,
+        });
+        for k in 0..frames {
+            let counter = Some((k % 16) as u8);
+            let check = super::super::FrameCheck::Ok { counter };
+            assert!(c.on_frame(u64::from(k) * 10_000, check, &p).is_ok());
+        }
+        c.tick(tick_us, &p);
+        c
+    }
+
+    /// Each needed message that is not valid adds its groups and the faults that say why:
+    /// stale (or not yet trusted) and the cause of its lost trust; an optional message only
+    /// its groups.
+    #[test]
+    fn reception_folds_each_invalid_message_into_groups_and_causes() {
+        let p = SafetyParams::default();
+        let n = p.recovery_frames;
+        let last_us = u64::from(n - 1) * 10_000;
+        let valid = message(n, last_us);
+        let refused = |stale: bool| {
+            let mut c = message(n, last_us);
+            let bad = super::super::FrameCheck::BadChecksum;
+            assert!(c.on_frame(last_us + 10_000, bad, &p).is_err());
+            c.tick(
+                if stale {
+                    last_us + 25_000
+                } else {
+                    last_us + 10_000
+                },
+                &p,
+            );
+            assert_eq!(c.is_stale(), stale);
+            c
+        };
+        let stale_bits = status::FAULT_INPUT_STALE;
+        let cases = [
+            ("valid", valid, sensor_group::IMU, 0, 0),
+            (
+                "never seen",
+                message(0, 0),
+                sensor_group::IMU,
+                sensor_group::IMU,
+                stale_bits,
+            ),
+            (
+                "not yet trusted",
+                message(n - 1, last_us),
+                sensor_group::IMU,
+                sensor_group::IMU,
+                stale_bits,
+            ),
+            (
+                "refused, fresh",
+                refused(false),
+                sensor_group::DRIVER,
+                sensor_group::DRIVER,
+                status::FAULT_CRC,
+            ),
+            (
+                "refused, then stale",
+                refused(true),
+                sensor_group::DRIVER,
+                sensor_group::DRIVER,
+                stale_bits | status::FAULT_CRC,
+            ),
+            (
+                "optional, never seen",
+                message(0, 0),
+                sensor_group::FRICTION,
+                sensor_group::FRICTION,
+                0,
+            ),
+        ];
+        let mut all = Reception::default();
+        for (what, check, groups, invalid_groups, faults) in cases {
+            let mut r = Reception::default();
+            r.add(groups, &check, &p);
+            let want = Reception {
+                invalid_groups,
+                faults,
+            };
+            assert_eq!(r, want, "{what}");
+            all.add(groups, &check, &p);
+        }
+        let want = Reception {
+            invalid_groups: sensor_group::IMU | sensor_group::DRIVER | sensor_group::FRICTION,
+            faults: stale_bits | status::FAULT_CRC,
+        };
+        assert_eq!(all, want, "the messages of one cycle together");
+    }
+
+    /// An input whose sensor disowns it (its qualifier) counts as stale, for a needed group;
+    /// an optional one only loses its trust. Both add to what the messages found.
+    #[test]
+    fn a_disowned_input_is_a_stale_input() {
+        let mut r = Reception {
+            invalid_groups: sensor_group::MOTORS,
+            faults: status::FAULT_CRC,
+        };
+        r.disown(sensor_group::FRICTION);
+        let crc_and_friction = Reception {
+            invalid_groups: sensor_group::MOTORS | sensor_group::FRICTION,
+            faults: status::FAULT_CRC,
+        };
+        assert_eq!(r, crc_and_friction);
+        r.disown(sensor_group::IMU);
+        let want = Reception {
+            invalid_groups: sensor_group::MOTORS | sensor_group::FRICTION | sensor_group::IMU,
+            faults: status::FAULT_CRC | status::FAULT_INPUT_STALE,
+        };
+        assert_eq!(r, want);
+    }
+
     #[test]
     fn findings_map_onto_sensor_groups() {
         assert_eq!(groups_of_findings(0), 0);
