@@ -21,6 +21,8 @@
 //! daemon's cycle thread at that SCHED_FIFO priority with its memory locked, as deployed
 //! (default 0: normal scheduling; a refusal is printed) and the vehicle's plant loop 10
 //! below it (sensor ECUs are on time whatever the gateway's host runs),
+//! `TVGW_BENCH_TRIGGER_CPU_LATENCY_US` the daemon's `[gateway] cpu_latency_us` (a PM QoS
+//! request that idle CPUs wake within that many microseconds; default unset: none),
 //! `TVGW_BENCH_TRIGGER_LATENCY_ONLY=1` part 2 alone.
 
 mod support;
@@ -225,6 +227,9 @@ fn daemon_round(
     let mut params = cfg.gateway.clone();
     params.trigger = t;
     let rt = env_or("TVGW_BENCH_TRIGGER_RT", 0.0).clamp(0.0, 99.0) as u8;
+    if let Ok(us) = std::env::var("TVGW_BENCH_TRIGGER_CPU_LATENCY_US") {
+        params.cpu_latency_us = Some(us.parse().expect("TVGW_BENCH_TRIGGER_CPU_LATENCY_US"));
+    }
     if rt > 0 {
         (params.rt_priority, params.mlockall) = (rt, true);
         // The sensors of a vehicle are ECUs of their own, on time whatever the gateway's

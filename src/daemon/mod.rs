@@ -41,6 +41,13 @@ pub struct GatewayParams {
     /// Lock all current and future memory (mlockall) so that no page fault stalls a cycle.
     /// Needs CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK; warns without.
     pub mlockall: bool,
+    /// [us] the longest CPU wake-up latency the daemon asks the kernel for while it runs
+    /// (PM QoS, `/dev/cpu_dma_latency`; 0: CPUs poll when idle instead of halting). An idle
+    /// CPU's wake-up is on the path from a sensor frame to its torque frames; on a virtual
+    /// machine it was most of it (docs/gateway.md). Needs access to the device (root's by
+    /// default); without it the daemon warns and runs on. Unset by default: it costs power.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_latency_us: Option<u32>,
     /// [frames] queue between the receive thread and the cycle thread. At 500 kbit/s at most
     /// about 3700 frames per second exist, i.e. about 19 per 5 ms cycle: 1024 covers more than
     /// 250 ms of a full bus, so even a cycle thread stalled for many periods loses nothing.
@@ -71,6 +78,7 @@ impl Default for GatewayParams {
             rt_priority: 0,
             cpu_affinity: Vec::new(),
             mlockall: false,
+            cpu_latency_us: None,
             rx_queue_frames: 1024,
             rx_poll_us: 50_000,
             shutdown_timeout_ms: 1000,
@@ -111,6 +119,13 @@ impl GatewayParams {
             .find(|&&c| c >= libc::CPU_SETSIZE as usize)
         {
             return bad("cpu_affinity", cpu as f64, "CPU number out of range");
+        }
+        if let Some(us) = self.cpu_latency_us.filter(|&us| us > 1_000_000) {
+            return bad(
+                "cpu_latency_us",
+                f64::from(us),
+                "must be between 0 and 1000000 (unset: no request)",
+            );
         }
         if self.rx_queue_frames == 0 {
             return bad("rx_queue_frames", 0.0, "must be at least 1");
@@ -171,14 +186,22 @@ mod tests {
         p.cpu_affinity.clear();
         p.stats_interval_s = f64::NAN;
         assert_eq!(p.validate().unwrap_err().field, "gateway.stats_interval_s");
+        p.stats_interval_s = 1.0;
+        p.cpu_latency_us = Some(1_000_001);
+        assert_eq!(p.validate().unwrap_err().field, "gateway.cpu_latency_us");
+        p.cpu_latency_us = Some(1_000_000);
+        assert!(p.validate().is_ok());
     }
 
     #[test]
     fn parses_from_toml() {
         let p: GatewayParams = toml::from_str(
-            "rt_priority = 80\ncpu_affinity = [1]\nmlockall = true\ntrigger = \"data\"\n",
+            "rt_priority = 80\ncpu_affinity = [1]\nmlockall = true\ntrigger = \"data\"\n\
+             cpu_latency_us = 0\n",
         )
         .unwrap();
+        assert_eq!(p.cpu_latency_us, Some(0));
+        assert_eq!(GatewayParams::default().cpu_latency_us, None);
         assert_eq!(p.rt_priority, 80);
         assert_eq!(p.cpu_affinity, vec![1]);
         assert!(p.mlockall);

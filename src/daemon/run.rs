@@ -24,7 +24,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::gateway::{Counters, CycleReport, Gateway, TriggerMode};
-use crate::rt::{io, BusCountersSnapshot, RxLoop, Timebase, Transport};
+use crate::rt::{io, sched, BusCountersSnapshot, RxLoop, Timebase, Transport};
 
 use super::cycle::{cycle_thread, CycleCtx};
 use super::record::Recorder;
@@ -140,6 +140,11 @@ pub fn run_buses(
             tracing::warn!("cannot set SCHED_FIFO {io_priority} on the I/O thread ({e})");
         }
     }
+    // Held until the daemon returns: the kernel drops the request when the file closes.
+    let mut rt_warnings = Vec::new();
+    let _cpu_latency = params
+        .cpu_latency_us
+        .and_then(|us| request_cpu_latency(us, &mut rt_warnings));
     let rx = RxLoop::spawn_buses("tvgw-rx", buses.clone(), tb, params.rx_queue_frames)?;
     let heartbeat = Arc::new(AtomicU64::new(0));
     let (tasks, stats) = Tasks::start(&opts, &heartbeat)?;
@@ -175,8 +180,32 @@ pub fn run_buses(
         gateway: result.gateway.counters().clone(),
         last: result.last,
         shutdown_complete: result.shutdown_complete,
-        rt_warnings: result.rt_warnings,
+        rt_warnings: rt_warnings.into_iter().chain(result.rt_warnings).collect(),
     })
+}
+
+/// `[gateway] cpu_latency_us` as a held PM QoS request, or a warning (logged and added to
+/// `warnings`) and none.
+fn request_cpu_latency(
+    latency_us: u32,
+    warnings: &mut Vec<String>,
+) -> Option<sched::CpuLatencyRequest> {
+    match sched::CpuLatencyRequest::request(latency_us) {
+        Ok(r) => {
+            tracing::info!("CPU wake-up latency: {latency_us} us requested (PM QoS)");
+            Some(r)
+        }
+        Err(e) => {
+            let w = format!(
+                "cannot request a CPU wake-up latency of {latency_us} us at {} ({e}); CPUs \
+                 keep their idle states",
+                sched::CPU_DMA_LATENCY
+            );
+            tracing::warn!("{w}");
+            warnings.push(w);
+            None
+        }
+    }
 }
 
 /// The daemon's own tasks on the I/O runtime (the receive tasks are the [`RxLoop`]'s).
