@@ -572,6 +572,12 @@ fn schemes_with_a_part_in_the_wrong_place_are_refused_with_the_reason() {
         err(Some(on(&[cnt], 15)), p1(DataIdMode::Both, Some(nib as u16))),
         "data_id_nibble belongs to data-ID mode nibble only"
     );
+    // A simple checksum has 1 to 8 bits; 8 (DATA) is accepted below, 12 is refused.
+    assert_eq!(
+        Scheme::new(m, None, Some((&[wide][..], Algorithm::Xor, false))).unwrap_err(),
+        "a 12-bit checksum: this one has 1 to 8"
+    );
+    assert!(Scheme::new(m, None, Some((&[data][..], Algorithm::NibbleSum, false))).is_ok());
     let p2 = Algorithm::Profile2 { data_ids: [7; 16] };
     for counter in [None, Some(on(&[data], 17))] {
         assert_eq!(

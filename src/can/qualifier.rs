@@ -128,3 +128,7 @@ impl Qualifier {
         })
     }
 }
+
+#[cfg(test)]
+#[path = "qualifier_tests.rs"]
+mod tests;
