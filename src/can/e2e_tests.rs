@@ -655,3 +655,46 @@ fn a_frame_shorter_than_its_message_is_refused_and_left_alone() {
     assert_eq!(protect(m, 3, &mut d), Err(short));
     assert_eq!(d, [0x5A; 7]);
 }
+
+#[test]
+fn counters_past_the_modulus_are_sent_mod_the_modulus() {
+    // tvgw's own scheme: any u8 counter, the top ones included, goes out mod 16.
+    let net = Network::embedded();
+    let m = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
+    let scheme = Scheme::tvgw(m).unwrap();
+    for counter in [15u8, 16, 31, 240, 254, 255] {
+        let mut data = [0u8; 8];
+        protect(m, counter, &mut data).unwrap();
+        assert_eq!(verify(m, &data), Ok(counter % 16), "counter {counter}");
+        let mut again = [0u8; 8];
+        scheme.protect(m, counter, &mut again).unwrap();
+        assert_eq!(again, data, "counter {counter}");
+    }
+    // Profile 1 counts mod 15: 15 and 255 go out as 0, 16 as 1, with the CRCs of the
+    // published examples for counters 0 and 1 (data-ID mode both).
+    let net = profile1(8, 0);
+    let m = &net.messages[0];
+    let s = profile1_scheme(m, DataIdMode::Both);
+    for (counter, expect) in [
+        (15u8, [0xCC, 0x00]),
+        (255, [0xCC, 0x00]),
+        (16, [0x91, 0x01]),
+    ] {
+        let mut data = [0u8; 8];
+        s.protect(m, counter, &mut data).unwrap();
+        assert_eq!(data[..2], expect, "counter {counter}");
+    }
+}
+
+#[test]
+fn a_message_without_the_signals_of_tvgws_scheme_is_refused() {
+    let net = message(8, " SG_ DATA : 0|8@1+ (1,0) [0|255] \"\" A\n");
+    let m = &net.messages[0];
+    let not = E2eError::NotProtected { id: 100 };
+    assert_eq!(check(m), Err(not));
+    assert_eq!(Scheme::tvgw(m), Err(not));
+    let mut d = [0x5Au8; 8];
+    assert_eq!(protect(m, 1, &mut d), Err(not));
+    assert_eq!(d, [0x5A; 8]);
+    assert_eq!(verify(m, &d), Err(not));
+}
