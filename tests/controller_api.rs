@@ -137,3 +137,43 @@ fn reset_drops_the_correction_at_the_rate_limit() {
         out.torque_nm
     );
 }
+
+#[test]
+fn a_restart_after_a_dropout_keeps_the_envelopes_sideslip_and_the_friction_shown() {
+    // A left turn whose yaw rate lags a_y / u (0.15 rad/s against 4 / 20.3): the kinematic
+    // sideslip builds up in the envelope, and 0.4 g of friction has been shown.
+    let mut c = controller(Mode::MpcCoupled);
+    for _ in 0..200 {
+        c.step(&cornering(0.0));
+    }
+    let before = *c.envelope().report();
+    let shown = c.estimate().mu_shown;
+    assert!(before.beta_rad.abs() > 0.01, "{before:?}");
+    assert!(shown > 0.3, "{shown}");
+    // Taking the control up again after a dropout: the envelope is where it was, the first
+    // cycle integrates on from there, and the friction shown is not forgotten.
+    // The car back on a straight (no lateral acceleration) when the control returns.
+    let straight = Inputs {
+        steer_wheel_rad: 0.0,
+        yaw_rate_radps: 0.0,
+        ay_mps2: 0.0,
+        wheel_speed_radps: [63.0; 4],
+        ..cornering(0.0)
+    };
+    let mut kept = c.clone();
+    kept.reset_after_dropout();
+    assert_eq!(kept.envelope().report(), &before);
+    kept.step(&straight);
+    let after = *kept.envelope().report();
+    assert!(
+        (after.beta_rad - before.beta_rad).abs() < 0.002,
+        "{after:?}"
+    );
+    assert!(kept.estimate().mu_shown >= shown - 0.01);
+    // A plain reset forgets both.
+    c.reset();
+    assert_eq!(c.envelope().report().beta_rad, 0.0);
+    c.step(&straight);
+    assert!(c.envelope().report().beta_rad.abs() < 0.002);
+    assert!(c.estimate().mu_shown < 0.1, "{}", c.estimate().mu_shown);
+}

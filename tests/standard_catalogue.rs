@@ -334,4 +334,8 @@ fn friction_that_reads_high_does_not_spin_the_car() {
     for t in [Test::Fishhook, Test::JTurn, Test::FrictionDrop] {
         assert_passes(&v.default, t);
     }
+    // Nor where the paper's controller is stable: the sine with dwell on mu 0.3 at 270 deg
+    // first to the right was not, while every restart after a dropout wiped the envelope's
+    // sideslip (docs/stability.md, "Across a dropout").
+    assert_never_less_stable(v);
 }

@@ -150,12 +150,28 @@ impl Controller {
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.envelope.reset();
+        self.reset_low_level();
+    }
+
+    /// The low level and the output's accumulator of [`Controller::reset`].
+    fn reset_low_level(&mut self) {
         self.df_prev = Vector4::zeros();
         self.coupled.clear_plan();
         if self.initialised {
             let sum: f64 = self.output.command().iter().sum();
             self.output.set_accumulator([sum / 4.0; 4]);
         }
+    }
+
+    /// [`Controller::reset`] after the gateway dropped the control (DEGRADED, its correction
+    /// faded out) and takes it up again: the envelope keeps its kinematic sideslip and the
+    /// sensors' learnt offsets. It was integrated from the IMU up to the last cycle the
+    /// controller ran; a restart from zero in the middle of a slide reads the car inside its
+    /// margin where it is far past it (docs/stability.md, "Across a dropout"). The friction
+    /// the car has shown (a lower bound from the IMU, decaying) is kept with it.
+    pub fn reset_after_dropout(&mut self) {
+        self.estimator.reset_keeping_friction();
+        self.reset_low_level();
     }
 
     /// One control cycle.
@@ -263,7 +279,17 @@ impl Controller {
     /// What the stability envelope reads from the sensors and the estimate.
     fn motion(&self, est: &Estimate, inputs: &Inputs) -> Motion {
         let g = self.geom;
-        let mu_reach = est.mu.min(est.mu_shown + self.params.envelope_mu_margin);
+        // Past its sideslip margin the car is at its tires' limit: the friction it shows
+        // then is the road's, and no margin above it is allowed.
+        let margin = if self
+            .envelope
+            .past_margin(self.params.envelope_beta_margin_rad)
+        {
+            0.0
+        } else {
+            self.params.envelope_mu_margin
+        };
+        let mu_reach = est.mu.min(est.mu_shown + margin);
         // The sensors as they are: the estimator's bias also takes up its tire model's error,
         // and the envelope must not lean on that model (biases of a healthy IMU stay inside
         // `envelope_bias_rate_radps`).

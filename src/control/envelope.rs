@@ -40,7 +40,9 @@
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
 //! friction the car has shown plus a margin), so that a large error does not ask the motors
 //! for torque no tire transmits (the wheels would spin and the wheel-speed cross-check drop
-//! the control).
+//! the control). Past the sideslip margin ([`Envelope::past_margin`]) the car is at its
+//! limit and the friction it shows is the road's: no margin then. Across a dropout of the
+//! control the envelope's state is kept (`Controller::reset_after_dropout`).
 //!
 //! Allocation-free, O(1), deterministic.
 
@@ -268,6 +270,12 @@ impl Envelope {
     /// What the last cycle did.
     pub fn report(&self) -> &EnvelopeReport {
         &self.last
+    }
+
+    /// The last cycle found the sideslip past the linear car's by more than the margin
+    /// `dbeta` of the band (either way): the rear axle is at its limit.
+    pub fn past_margin(&self, dbeta: f64) -> bool {
+        (self.last.beta_rad - self.last.beta_lin_rad).abs() > dbeta
     }
 
     /// The kinematic sideslip's step for the motion `m` over `dt` [s] (the offsets learnt,

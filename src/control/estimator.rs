@@ -232,6 +232,14 @@ impl Estimator {
         *self = Self::new(geom, &params);
     }
 
+    /// [`Estimator::reset`], the friction the car has shown kept: after a dropout of the
+    /// control that lower bound is still true (it came from the IMU, and it decays).
+    pub fn reset_keeping_friction(&mut self) {
+        let friction = self.friction;
+        self.reset();
+        self.friction = friction;
+    }
+
     /// The latest estimate.
     pub fn estimate(&self) -> &Estimate {
         &self.est

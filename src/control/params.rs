@@ -152,6 +152,8 @@ pub struct ControllerParams {
     pub envelope_moment_share: f64,
     /// [-] the friction of that reach is the one in use, but never more than the friction
     /// the car has shown plus this margin: a bus value that reads high cannot widen it.
+    /// While the sideslip is past the envelope's margin the car is at its limit and the
+    /// margin is not added (docs/stability.md, "No margin at the limit").
     pub envelope_mu_margin: f64,
     /// While the car slides outward past the linear car's sideslip, the envelope asks for no
     /// more yaw than the car has.

@@ -1,7 +1,8 @@
 //! The controller inside the gateway: stepped while the supervisor finds its inputs usable,
 //! its torque correction over the driver's even split held (and faded out by the supervisor's
-//! weight) while they are not, reset when the correction has faded to nothing or the
-//! controller returned a non-finite value.
+//! weight) while they are not, reset when the correction has faded to nothing (its stability
+//! envelope kept: `Controller::reset_after_dropout`) or the controller returned a non-finite
+//! value (everything reset).
 
 use crate::can::map::sensor_group;
 use crate::control::{Controller, Inputs, Outputs};
@@ -80,8 +81,8 @@ impl Correction {
                 self.correction = [0.0; 4];
             }
         } else if v.correction_weight == 0.0 && !self.reset {
-            // Faded out: start afresh when the inputs return.
-            self.controller.reset();
+            // Faded out: start afresh when the inputs return, the envelope's sideslip kept.
+            self.controller.reset_after_dropout();
             self.reset = true;
             self.correction = [0.0; 4];
         }

@@ -306,3 +306,17 @@ fn the_reference_stays_within_reach_of_the_yaw_rate() {
     };
     assert!((e.limit(&p, 0.4, &m, 0.005) - 0.35).abs() < 1e-12);
 }
+
+#[test]
+fn past_the_margin_either_way_is_seen() {
+    let p = params();
+    let db = p.envelope_beta_margin_rad;
+    // Inside the margin (0.5 deg from the linear car's sideslip), and 3 deg past it on the
+    // slide's side and on the other.
+    for (beta, past) in [(-2.5, false), (-5.0, true), (1.0, true)] {
+        let mut e = Envelope::default();
+        settle(&mut e, &p, &motion(0.2, 4.0, beta * DEG, -2.0 * DEG), 2000);
+        assert_eq!(e.past_margin(db), past, "{beta}: {:?}", e.report());
+    }
+    assert!(!Envelope::default().past_margin(db));
+}
