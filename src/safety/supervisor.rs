@@ -288,6 +288,11 @@ mod tests {
         assert!(v.inputs_usable && v.trusts(ALL_GROUPS));
         assert_eq!(v.faults, 0);
         assert!((v.correction_weight - DT / 0.2).abs() < 1e-12);
+        // What the gateway reads back between cycles is what the step returned.
+        assert_eq!(
+            (s.state(), s.correction_weight()),
+            (v.state, v.correction_weight)
+        );
     }
 
     #[test]
