@@ -196,9 +196,9 @@ enum Tamper {
 struct Track {
     /// An input the controller needs (not the optional friction estimate).
     needed: bool,
-    /// The sensor groups of its inputs (`can::map::sensor_group`): the safety concept judges
-    /// validity per group, so a refused or stale message hides the range findings of every
-    /// message of its group (the four motor-status messages are one group).
+    /// The sensor groups of its inputs (`can::map::sensor_group`). A refused or stale
+    /// message hides its own range findings only, not those of the other messages of its
+    /// group (the four motor-status messages are one group).
     group: u32,
     /// [us] stale limit: `stale_after_periods` cycle times.
     stale_us: u64,
@@ -901,18 +901,7 @@ impl Rig {
         let mut quiet_from = self.quiet_from;
         let (mut detect, mut implausible, mut motor) = (0, false, false);
         let mut recovering = false;
-        // The groups with a message stale or refused in this cycle: a range finding there is
-        // not reported (`safety::supervisor`: a finding on a group whose messages are already
-        // invalid is not reported again).
-        let mut invalid_groups = 0;
         let wheel_band_until = self.wheel_band_until;
-        for k in 0..self.n_tracked {
-            let m = self.tracked[k];
-            let tr = self.track(m);
-            if t.saturating_sub(tr.last_good_us) >= tr.stale_us || tr.refused != 0 {
-                invalid_groups |= tr.group;
-            }
-        }
         for k in 0..self.n_tracked {
             let m = self.tracked[k];
             let tr = self.track(m);
@@ -926,7 +915,9 @@ impl Rig {
                 continue;
             }
             let s = tr.stored;
-            if s & carried::RANGE != 0 && tr.group & invalid_groups == 0 {
+            // A value out of range is found on a message that is neither stale nor refused
+            // in this cycle (`plausibility::check_aged`: range findings per message).
+            if s & carried::RANGE != 0 && bits == 0 {
                 bits |= status::FAULT_RANGE;
             }
             // The brake counts only while the driver's inputs are trusted: a stale, refused

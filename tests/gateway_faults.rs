@@ -363,3 +363,60 @@ fn spoofed_torque_never_reaches_our_frames() {
     }
     assert!(rig.gw.counters().tx_conflict >= 99);
 }
+
+/// Range findings are judged per message, though the four motor status messages are one
+/// sensor group: while one motor's frames are refused, another motor's torque report out of
+/// range is still found (`FAULTS.RANGE` beside the refusal's `CRC`) and counted against its
+/// own message only; and the refused motor's own last value, out of range, gives no finding
+/// (it is old, and the refusal is reported already).
+#[test]
+fn a_refused_motor_frame_hides_no_other_motors_range_finding() {
+    let mut rig = Rig::new(&[
+        "crc:MOTOR_STATUS_FL@1+0.5",
+        "value:MOTOR_STATUS_FR.MOTOR_TORQUE_ACTUAL=2000@1+0.5",
+        "value:MOTOR_STATUS_RL.MOTOR_TORQUE_ACTUAL=2000@2+0.1",
+        "crc:MOTOR_STATUS_RL@2.1+0.3",
+    ]);
+    rig.run_until(1.0);
+    assert_eq!(rig.last().faults, 0, "nothing found before the faults");
+    rig.run_until(3.0);
+    let span = |from: f64, to: f64| {
+        rig.cycles
+            .iter()
+            .filter(move |c| c.t_s > from && c.t_s < to)
+    };
+    // Both frames of the first period after 1.0 s have arrived by 1.025 s.
+    let both = status::FAULT_CRC | status::FAULT_RANGE;
+    for c in span(1.025, 1.5) {
+        assert_eq!(c.faults & both, both, "t {}: FAULTS {:#x}", c.t_s, c.faults);
+        assert_eq!(c.report.state, State::Degraded, "t {}", c.t_s);
+        assert!(c.report.inputs.motor_torque_nm[1] > 1500.0);
+    }
+    let counters = rig.gw.counters();
+    let count = |m: &str| counters.message(m).unwrap().range;
+    let cycles = span(1.025, 1.5).count() as u64;
+    assert!(
+        count("MOTOR_STATUS_FR") >= cycles,
+        "{}",
+        count("MOTOR_STATUS_FR")
+    );
+    for m in ["MOTOR_STATUS_FL", "MOTOR_STATUS_RR", "WHEEL_SPEEDS", "IMU"] {
+        assert_eq!(count(m), 0, "{m}: no value of its own out of range");
+    }
+    // RL's torque out of range until 2.1 s, then its frames refused: its stored value stays
+    // out of range, and only the refusal is reported.
+    for c in span(2.025, 2.1) {
+        assert_ne!(c.faults & status::FAULT_RANGE, 0, "t {}", c.t_s);
+    }
+    for c in span(2.125, 2.4) {
+        assert_eq!(
+            c.faults & both,
+            status::FAULT_CRC,
+            "t {}: FAULTS {:#x}",
+            c.t_s,
+            c.faults
+        );
+        assert!(c.report.inputs.motor_torque_nm[2] > 1500.0, "t {}", c.t_s);
+    }
+    rig.assert_limits();
+}

@@ -213,6 +213,7 @@ fn plausibility_debounce_limit() {
     let implausible = Findings {
         range: 0,
         implausible: group::YAW_RATE | group::ACCEL,
+        ..Default::default()
     };
     for (name, p) in tables() {
         let what = format!("{name}: ACTIVE after n implausible cycles");

@@ -88,6 +88,11 @@ pub mod sensor_group {
 }
 
 impl Input {
+    /// The input's bit in a set of inputs (`1 << index`; fewer than 32 inputs).
+    pub fn bit(self) -> u32 {
+        1 << self.index()
+    }
+
     /// The [`sensor_group`] bit of the sensor this input comes from.
     pub fn sensor_group(self) -> u32 {
         use Input::*;
@@ -103,6 +108,9 @@ impl Input {
         }
     }
 }
+
+// A set of inputs is a `u32` of their bits.
+const _: () = assert!(Input::ALL.len() <= 32);
 
 logical! {
     /// A logical input of the controller. SI units after scaling, ISO 8855 signs.

@@ -276,7 +276,9 @@ impl Gateway {
         let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
         self.wheel_history.push(&inputs.wheel_speed_radps);
-        let findings = plausibility::check_aged(&inputs, &self.safety, self.wheel_radius_m, &band);
+        let invalid = self.rx.invalid_inputs(&self.network);
+        let r = self.wheel_radius_m;
+        let findings = plausibility::check_aged(&inputs, &self.safety, r, &band, invalid);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {
             dt_s,
@@ -297,7 +299,9 @@ impl Gateway {
             verdict.faults |= status::FAULT_UNPROTECTED;
         }
         self.counters.state_changes += u64::from(verdict.state != before);
-        self.rx.count_findings(&verdict, &mut self.counters);
+        let out_of_range = findings.out_of_range;
+        self.rx
+            .count_findings(out_of_range, &verdict, &mut self.counters);
         if !verdict.trusts(sensor_group::FRICTION) {
             inputs.mu = None;
         }

@@ -24,6 +24,8 @@ struct RxSlot {
     offset: usize,
     /// `can::map::sensor_group` bits of the inputs it carries.
     groups: u32,
+    /// [`Input::bit`]s of the inputs it carries.
+    inputs: u32,
 }
 
 /// Where a logical input is read: slot, flat value index, scale.
@@ -98,6 +100,7 @@ impl RxStore {
                         e2e,
                         offset,
                         groups: 0,
+                        inputs: 0,
                     });
                     offset += msg.signals.len();
                     slot_of_message[message] = Some(slots.len() - 1);
@@ -105,6 +108,7 @@ impl RxStore {
                 }
             };
             slots[slot].groups |= i.sensor_group();
+            slots[slot].inputs |= i.bit();
             sources[i.index()] = Some(InputSource {
                 slot,
                 value: slots[slot].offset + signal,
@@ -251,11 +255,21 @@ impl RxStore {
         )
     }
 
-    /// Count the supervisor's range and cross-check findings against the messages that carry
-    /// the groups it named.
-    pub fn count_findings(&self, v: &Verdict, c: &mut Counters) {
+    /// The inputs ([`Input::bit`]s) this cycle may not read: those of messages that are not
+    /// valid, those whose sensor disowns them, and those the map leaves out. A range check
+    /// skips them (`plausibility::check_aged`).
+    pub fn invalid_inputs(&self, net: &Network) -> u32 {
+        Input::ALL
+            .iter()
+            .filter(|&&i| !self.input_valid(net, i))
+            .fold(0, |m, i| m | i.bit())
+    }
+
+    /// Count the range findings against the messages that carried the values out of range,
+    /// and the supervisor's cross-check findings against the messages of the groups it named.
+    pub fn count_findings(&self, out_of_range: u32, v: &Verdict, c: &mut Counters) {
         for (slot, count) in self.slots.iter().zip(c.messages.iter_mut()) {
-            if slot.groups & v.range_groups != 0 {
+            if slot.inputs & out_of_range != 0 {
                 count.range += 1;
             }
             if slot.groups & v.implausible_groups != 0 {

@@ -43,6 +43,8 @@ pub mod group {
     pub const FRICTION: u32 = 1 << 7;
 }
 
+use crate::can::map::Input;
+
 /// What the checks found, as [`group`] bits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Findings {
@@ -50,6 +52,9 @@ pub struct Findings {
     pub range: u32,
     /// Groups distrusted by a failed cross-check (both sides of the check are named).
     pub implausible: u32,
+    /// The values out of range or non-finite, as [`Input::bit`]s: the messages that carried
+    /// them are the ones a range finding is counted against.
+    pub out_of_range: u32,
 }
 
 impl Findings {
@@ -65,48 +70,76 @@ fn within(v: f64, max: f64) -> bool {
 
 /// Range checks: non-finite or out-of-bound values, per group.
 pub fn check_ranges(i: &Inputs, lim: &SafetyParams) -> u32 {
-    let mut bad = 0;
-    if !i
-        .wheel_speed_radps
+    groups_of_inputs(inputs_out_of_range(i, lim))
+}
+
+/// Range checks per value: the inputs ([`Input::bit`]s) whose value is non-finite or out of
+/// its bound. The friction estimate only when there is one.
+pub fn inputs_out_of_range(i: &Inputs, lim: &SafetyParams) -> u32 {
+    use Input::*;
+    let (w, [fl, fr, rl, rr]) = (lim.wheel_speed_max_radps, i.wheel_speed_radps);
+    let (t, [tfl, tfr, trl, trr]) = (lim.motor_torque_report_max_nm, i.motor_torque_nm);
+    let [mfl, mfr, mrl, mrr] = i.motor_speed_radps;
+    let bounded = [
+        (WheelSpeedFl, fl, w),
+        (WheelSpeedFr, fr, w),
+        (WheelSpeedRl, rl, w),
+        (WheelSpeedRr, rr, w),
+        (SteerWheelAngle, i.steer_wheel_rad, lim.steer_wheel_max_rad),
+        (
+            SteerWheelRate,
+            i.steer_wheel_rate_radps,
+            lim.steer_wheel_rate_max_radps,
+        ),
+        (YawRate, i.yaw_rate_radps, lim.yaw_rate_max_radps),
+        (LongAccel, i.ax_mps2, lim.accel_max_mps2),
+        (LatAccel, i.ay_mps2, lim.accel_max_mps2),
+        (DriverTorque, i.driver_torque_nm, lim.driver_torque_max_nm),
+        (MotorTorqueFl, tfl, t),
+        (MotorTorqueFr, tfr, t),
+        (MotorTorqueRl, trl, t),
+        (MotorTorqueRr, trr, t),
+        (MotorSpeedFl, mfl, w),
+        (MotorSpeedFr, mfr, w),
+        (MotorSpeedRl, mrl, w),
+        (MotorSpeedRr, mrr, w),
+    ];
+    let mut bad = bounded
         .iter()
-        .all(|&w| within(w, lim.wheel_speed_max_radps))
-    {
-        bad |= group::WHEEL_SPEED;
-    }
-    if !within(i.steer_wheel_rad, lim.steer_wheel_max_rad)
-        || !within(i.steer_wheel_rate_radps, lim.steer_wheel_rate_max_radps)
-    {
-        bad |= group::STEER;
-    }
-    if !within(i.yaw_rate_radps, lim.yaw_rate_max_radps) {
-        bad |= group::YAW_RATE;
-    }
-    if !within(i.ax_mps2, lim.accel_max_mps2) || !within(i.ay_mps2, lim.accel_max_mps2) {
-        bad |= group::ACCEL;
-    }
-    if !within(i.driver_torque_nm, lim.driver_torque_max_nm) {
-        bad |= group::DRIVER;
-    }
-    if !i
-        .motor_torque_nm
-        .iter()
-        .all(|&t| within(t, lim.motor_torque_report_max_nm))
-    {
-        bad |= group::MOTOR_TORQUE;
-    }
-    if !i
-        .motor_speed_radps
-        .iter()
-        .all(|&w| within(w, lim.wheel_speed_max_radps))
-    {
-        bad |= group::MOTOR_SPEED;
-    }
+        .filter(|(_, v, max)| !within(*v, *max))
+        .fold(0, |b, (input, ..)| b | input.bit());
     if let Some(mu) = i.mu {
         if !(mu.is_finite() && mu > 0.0 && mu <= lim.mu_max) {
-            bad |= group::FRICTION;
+            bad |= FrictionCoeff.bit();
         }
     }
     bad
+}
+
+/// The [`group`] whose range an input's value is checked in (0 for the flags, which have no
+/// range).
+fn group_of(input: Input) -> u32 {
+    use Input::*;
+    match input {
+        WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => group::WHEEL_SPEED,
+        SteerWheelAngle | SteerWheelRate => group::STEER,
+        YawRate => group::YAW_RATE,
+        LatAccel | LongAccel => group::ACCEL,
+        DriverTorque => group::DRIVER,
+        MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr => group::MOTOR_TORQUE,
+        MotorSpeedFl | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr => group::MOTOR_SPEED,
+        FrictionCoeff => group::FRICTION,
+        BrakePressed | MotorFaultFl | MotorFaultFr | MotorFaultRl | MotorFaultRr
+        | FrictionValid => 0,
+    }
+}
+
+/// The [`group`]s of a set of inputs ([`Input::bit`]s).
+pub fn groups_of_inputs(inputs: u32) -> u32 {
+    Input::ALL
+        .iter()
+        .filter(|i| inputs & i.bit() != 0)
+        .fold(0, |g, &i| g | group_of(i))
 }
 
 /// [m/s] the largest rim-speed spread the wheel cross-check allows at mean rim speed `v`.
@@ -217,24 +250,30 @@ pub fn check_consistency_aged(
 
 /// Both families of checks.
 pub fn check(i: &Inputs, lim: &SafetyParams, wheel_radius_m: f64) -> Findings {
-    let range = check_ranges(i, lim);
-    Findings {
-        range,
-        implausible: check_consistency(i, lim, wheel_radius_m, range),
-    }
+    let band = i.wheel_speed_radps.map(|w| [w, w]);
+    check_aged(i, lim, wheel_radius_m, &band, 0)
 }
 
-/// [`check`] with the motor speeds checked against the wheel speeds' recent band.
+/// [`check`] with the motor speeds checked against the wheel speeds' recent band, and range
+/// findings only on the values of valid messages: `invalid` ([`Input::bit`]s) are the inputs
+/// of messages that are not valid (stale, refused, not yet trusted, or a sensor that
+/// disowns its value). Their stored values are old, and what made the message invalid is
+/// reported already; a value out of range on another message of the same sensor group (one
+/// motor's status while another's frame was refused) is still found. The cross-checks skip
+/// every group with a value out of range, valid or not, as before.
 pub fn check_aged(
     i: &Inputs,
     lim: &SafetyParams,
     wheel_radius_m: f64,
     wheel_band: &[[f64; 2]; 4],
+    invalid: u32,
 ) -> Findings {
-    let range = check_ranges(i, lim);
+    let out = inputs_out_of_range(i, lim);
+    let range_bad = groups_of_inputs(out);
     Findings {
-        range,
-        implausible: check_consistency_aged(i, lim, wheel_radius_m, range, wheel_band),
+        range: groups_of_inputs(out & !invalid),
+        implausible: check_consistency_aged(i, lim, wheel_radius_m, range_bad, wheel_band),
+        out_of_range: out & !invalid,
     }
 }
 
@@ -265,14 +304,14 @@ mod tests {
         let band = h.band(&i.wheel_speed_radps);
         assert_eq!(band[0], [w0, w0 + 16.0]);
         let bad = |f: &Findings| f.implausible & group::MOTOR_SPEED != 0;
-        assert!(!bad(&check_aged(&i, &lim, R, &band)));
+        assert!(!bad(&check_aged(&i, &lim, R, &band, 0)));
         // Without the history (the latest wheel speed only), the check trips ...
         assert!(bad(&check(&i, &lim, R)));
         // ... and a motor speed outside every recent wheel speed trips it with the history.
         i.motor_speed_radps[0] = w0 - lim.motor_wheel_speed_tol_radps - 0.1;
-        assert!(bad(&check_aged(&i, &lim, R, &band)));
+        assert!(bad(&check_aged(&i, &lim, R, &band, 0)));
         i.motor_speed_radps[0] = 0.0;
-        assert!(bad(&check_aged(&i, &lim, R, &band)));
+        assert!(bad(&check_aged(&i, &lim, R, &band, 0)));
     }
 
     /// Straight driving at 20 m/s, everything consistent.
@@ -370,6 +409,102 @@ mod tests {
         );
     }
 
+    /// Sets input `x` to `v`; `false` for an input without a range (a flag).
+    fn set(i: &mut Inputs, x: Input, v: f64) -> bool {
+        use Input::*;
+        match x {
+            WheelSpeedFl | WheelSpeedFr | WheelSpeedRl | WheelSpeedRr => {
+                i.wheel_speed_radps[x.index() - WheelSpeedFl.index()] = v
+            }
+            SteerWheelAngle => i.steer_wheel_rad = v,
+            SteerWheelRate => i.steer_wheel_rate_radps = v,
+            YawRate => i.yaw_rate_radps = v,
+            LatAccel => i.ay_mps2 = v,
+            LongAccel => i.ax_mps2 = v,
+            DriverTorque => i.driver_torque_nm = v,
+            MotorTorqueFl | MotorTorqueFr | MotorTorqueRl | MotorTorqueRr => {
+                i.motor_torque_nm[x.index() - MotorTorqueFl.index()] = v
+            }
+            MotorSpeedFl | MotorSpeedFr | MotorSpeedRl | MotorSpeedRr => {
+                i.motor_speed_radps[x.index() - MotorSpeedFl.index()] = v
+            }
+            FrictionCoeff => i.mu = Some(v),
+            _ => return false,
+        }
+        true
+    }
+
+    /// Each value with a range is found out of range as its own input, in its own group, and
+    /// no other; two values of one group out of range are one finding on that group.
+    #[test]
+    fn each_value_out_of_range_is_found_as_its_own_input() {
+        let l = lim();
+        let mut checked = 0;
+        for &x in Input::ALL {
+            let mut i = nominal();
+            if !set(&mut i, x, f64::NAN) {
+                continue;
+            }
+            checked += 1;
+            assert_eq!(inputs_out_of_range(&i, &l), x.bit(), "{x:?}");
+            assert_eq!(check_ranges(&i, &l).count_ones(), 1, "{x:?}");
+            assert_eq!(check_ranges(&i, &l), groups_of_inputs(x.bit()), "{x:?}");
+        }
+        assert_eq!(checked, 19, "every value with a range");
+        let mut i = nominal();
+        i.wheel_speed_radps[1] = f64::INFINITY;
+        i.wheel_speed_radps[3] = -f64::INFINITY;
+        i.motor_torque_nm[0] = 1e9;
+        let out = Input::WheelSpeedFr.bit() | Input::WheelSpeedRr.bit();
+        let out = out | Input::MotorTorqueFl.bit();
+        assert_eq!(inputs_out_of_range(&i, &l), out);
+        let groups = group::WHEEL_SPEED | group::MOTOR_TORQUE;
+        assert_eq!(
+            (check_ranges(&i, &l), groups_of_inputs(out)),
+            (groups, groups)
+        );
+        assert_eq!(
+            groups_of_inputs(Input::BrakePressed.bit()),
+            0,
+            "a flag has no range"
+        );
+    }
+
+    /// Range findings are made on the values of valid messages only: one motor's message
+    /// invalid hides its own values, not another motor's, though all four are one sensor
+    /// group. The cross-checks still skip a group with any value out of range.
+    #[test]
+    fn range_findings_skip_only_the_values_of_invalid_messages() {
+        use Input::*;
+        let l = lim();
+        let mut i = nominal();
+        let band = i.wheel_speed_radps.map(|w| [w, w]);
+        i.motor_torque_nm[0] = 2.0 * l.motor_torque_report_max_nm;
+        i.motor_speed_radps[0] = 2.0 * l.wheel_speed_max_radps;
+        let fl = MotorTorqueFl.bit() | MotorSpeedFl.bit() | MotorFaultFl.bit();
+        let motor = group::MOTOR_TORQUE | group::MOTOR_SPEED;
+        let valid = Findings {
+            range: motor,
+            implausible: 0,
+            out_of_range: MotorTorqueFl.bit() | MotorSpeedFl.bit(),
+        };
+        assert_eq!(check_aged(&i, &l, R, &band, 0), valid);
+        assert_eq!(check(&i, &l, R), valid);
+        assert_eq!(check_aged(&i, &l, R, &band, fl), Findings::default());
+        i.motor_torque_nm[1] = f64::NAN;
+        let fr = Findings {
+            range: group::MOTOR_TORQUE,
+            implausible: 0,
+            out_of_range: MotorTorqueFr.bit(),
+        };
+        assert_eq!(check_aged(&i, &l, R, &band, fl), fr);
+        // FL's old speed, out of range, is not cross-checked against its wheel either.
+        assert_eq!(
+            check_aged(&i, &l, R, &band, fl | MotorTorqueFr.bit()).implausible,
+            0
+        );
+    }
+
     #[test]
     fn nominal_is_clear() {
         assert!(check(&nominal(), &lim(), R).is_clear());
@@ -382,10 +517,12 @@ mod tests {
             let range = Findings {
                 range: bit,
                 implausible: 0,
+                ..Default::default()
             };
             let cross = Findings {
                 range: 0,
                 implausible: bit,
+                ..Default::default()
             };
             assert!(!range.is_clear() && !cross.is_clear(), "{bit:#x}");
         }

@@ -19,8 +19,8 @@
 //!
 //! A group's inputs are trusted when its messages are valid and its values in range; the
 //! controller runs only while every needed group is trusted and no cross-check has failed for
-//! `plausibility_debounce_cycles` cycles in a row. A range or cross-check finding on a group
-//! whose messages are already invalid is not reported again.
+//! `plausibility_debounce_cycles` cycles in a row. Range findings come per message (only a
+//! valid message's values are checked); a cross-check on an invalid group is not reported.
 
 use super::guard::{GuardReport, TxWhitelist};
 use super::plausibility::{group, Findings};
@@ -108,7 +108,9 @@ pub struct SupervisorInput {
     pub dt_s: f64,
     /// The messages' reception results.
     pub reception: Reception,
-    /// Range and cross-check findings on this cycle's inputs.
+    /// Range and cross-check findings on this cycle's inputs, the range findings on the values
+    /// of valid messages only (`plausibility::check_aged`: a refused motor status hides no
+    /// other motor's value).
     pub findings: Findings,
     /// The driver brakes (as decoded; used only while the driver's inputs are trusted).
     pub brake_pressed: bool,
@@ -197,7 +199,7 @@ impl Supervisor {
     pub fn step(&mut self, i: &SupervisorInput) -> Verdict {
         let invalid = i.reception.invalid_groups;
         let mut faults = i.reception.faults;
-        let range = groups_of_findings(i.findings.range) & !invalid;
+        let range = groups_of_findings(i.findings.range);
         let implausible_now = groups_of_findings(i.findings.implausible) & !invalid;
         self.implausible_run = if implausible_now & NEEDED_GROUPS != 0 {
             self.implausible_run.saturating_add(1)
@@ -331,6 +333,7 @@ mod tests {
         let range = Findings {
             range: group::YAW_RATE,
             implausible: 0,
+            ..Default::default()
         };
         let v = s.step(&input(Reception::default(), range));
         assert_eq!((v.state, v.faults), (State::Degraded, status::FAULT_RANGE));
@@ -341,6 +344,7 @@ mod tests {
         let cross = Findings {
             range: 0,
             implausible: group::WHEEL_SPEED | group::MOTOR_SPEED,
+            ..Default::default()
         };
         let debounce = SafetyParams::default().plausibility_debounce_cycles;
         for _ in 1..debounce {
