@@ -64,7 +64,7 @@ use crate::can::{CanFrame, Network};
 use crate::control::{Controller, ControllerParams, Inputs, Mode, Outputs};
 use crate::safety::plausibility::WheelHistory;
 use crate::safety::{
-    plausibility, Guard, SafetyParams, State, Supervisor, SupervisorInput, TxWhitelist,
+    plausibility, Findings, Guard, SafetyParams, State, Supervisor, SupervisorInput, TxWhitelist,
 };
 use crate::vehicle::{ParamError, VehicleParams};
 
@@ -276,9 +276,7 @@ impl Gateway {
         let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
         self.wheel_history.push(&inputs.wheel_speed_radps);
-        let invalid = self.rx.invalid_inputs(&self.network);
-        let r = self.wheel_radius_m;
-        let findings = plausibility::check_aged(&inputs, &self.safety, r, &band, invalid);
+        let findings = self.findings(&inputs, &band);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {
             dt_s,
@@ -299,9 +297,8 @@ impl Gateway {
             verdict.faults |= status::FAULT_UNPROTECTED;
         }
         self.counters.state_changes += u64::from(verdict.state != before);
-        let out_of_range = findings.out_of_range;
-        self.rx
-            .count_findings(out_of_range, &verdict, &mut self.counters);
+        let (rx, counters) = (&self.rx, &mut self.counters);
+        rx.count_findings(findings.out_of_range, &verdict, counters);
         if !verdict.trusts(sensor_group::FRICTION) {
             inputs.mu = None;
         }
@@ -391,6 +388,13 @@ impl Gateway {
             .iter()
             .map(|&s| self.counters.messages[s].name.as_str())
             .collect()
+    }
+
+    /// The range and cross-check findings on this cycle's `inputs`, the range findings on
+    /// the values of valid messages only; `band` is the wheel speeds' recent band.
+    fn findings(&self, inputs: &Inputs, band: &[[f64; 2]; 4]) -> Findings {
+        let invalid = self.rx.invalid_inputs(&self.network);
+        plausibility::check_aged(inputs, &self.safety, self.wheel_radius_m, band, invalid)
     }
 
     /// [s] time since the last cycle (the difference of the two times in seconds); the

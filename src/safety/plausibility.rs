@@ -279,6 +279,8 @@ pub fn check_aged(
 
 #[cfg(test)]
 mod tests {
+    //! Why this is long: each rule's tests sweep its limits from just inside to just outside,
+    //! value by value, beside the rules they test.
     use super::*;
 
     /// [m] the wheel radius of the tests.
