@@ -9,8 +9,8 @@
 //! tests/tuning_closed_loop.rs checks the lane changes around the limits), and of the sine
 //! with dwell's 150 runs per controller the amplitudes that decide it: 5A (the first with the
 //! displacement criterion), the amplitudes at which the earlier default lost stability on
-//! mu 1.0 (-170, +220, +230, -230, -240 deg), and the largest (270 deg), both ways on mu 1.0,
-//! 0.5 and 0.3.
+//! mu 1.0 (-170, +220, +230, -230, -240 deg), +10A (lost with a friction that reads high on
+//! mu 0.3), and the largest (270 deg), both ways on mu 1.0, 0.5 and 0.3.
 
 use std::sync::OnceLock;
 
@@ -55,7 +55,10 @@ struct Vehicle {
 /// The sine-with-dwell amplitudes of the subset, signed (negative: first to the right), with
 /// A = `a_deg`.
 fn swd_subset(a_deg: f64) -> Vec<(f64, f64)> {
-    let mut v = vec![(1.0, 5.0 * a_deg), (-1.0, 5.0 * a_deg)];
+    // 10A first to the left: with 0.9 on the bus over mu 0.3 it lost stability while the
+    // envelope's sideslip stood still through a dropout of the control (the car slid from
+    // 2.5 to 4.5 deg meanwhile; docs/stability.md, "Across a dropout").
+    let mut v = vec![(1.0, 5.0 * a_deg), (-1.0, 5.0 * a_deg), (1.0, 10.0 * a_deg)];
     for (d, amp) in [
         (-1.0, 170.0),
         (1.0, 220.0),
@@ -336,6 +339,7 @@ fn friction_that_reads_high_does_not_spin_the_car() {
     }
     // Nor where the paper's controller is stable: the sine with dwell on mu 0.3 at 270 deg
     // first to the right was not, while every restart after a dropout wiped the envelope's
-    // sideslip (docs/stability.md, "Across a dropout").
+    // sideslip, nor at 10A first to the left, while the sideslip stood still through the
+    // dropout (docs/stability.md, "Across a dropout").
     assert_never_less_stable(v);
 }

@@ -7,7 +7,7 @@ use nalgebra::{Vector3, Vector4};
 use super::allocation::{nonpredictive_df, Weights};
 use super::block_solver::BlockTridiagonal;
 use super::coupled::{CoupledMpc, CycleData};
-use super::envelope::{linear_sideslip, Envelope, Motion};
+use super::envelope::{linear_sideslip, Envelope, Imu, Motion};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
@@ -172,6 +172,42 @@ impl Controller {
     pub fn reset_after_dropout(&mut self) {
         self.estimator.reset_keeping_friction();
         self.reset_low_level();
+    }
+
+    /// A cycle the gateway does not step the controller (the control dropped: DEGRADED),
+    /// with the IMU still trusted: the envelope carries its kinematic sideslip on from the
+    /// IMU ([`Envelope::coast`]), so that [`Controller::reset_after_dropout`] keeps a
+    /// sideslip that followed the car through the gap, not the one it had when the control
+    /// dropped (docs/stability.md, "Across a dropout"). Allocation-free.
+    pub fn track_dropout(&mut self, inputs: &Inputs) {
+        let ts = self.params.sample_time_s;
+        let dt = if inputs.dt_s.is_finite() && inputs.dt_s > 0.0 {
+            inputs.dt_s.clamp(0.1 * ts, 4.0 * ts)
+        } else {
+            ts
+        };
+        let imu = Imu {
+            r_radps: inputs.yaw_rate_radps,
+            ay_mps2: inputs.ay_mps2,
+            ax_mps2: inputs.ax_mps2,
+        };
+        if ![imu.r_radps, imu.ay_mps2, imu.ax_mps2]
+            .iter()
+            .all(|x| x.is_finite())
+        {
+            self.envelope.reset();
+            return;
+        }
+        let g = self.geom;
+        let rear = g.cornering_stiffness_npr[2] + g.cornering_stiffness_npr[3];
+        let lin = |u: f64| linear_sideslip(g.mass_kg, g.lf_m, g.lr_m, rear, imu.ay_mps2, u);
+        self.envelope.coast(&self.params, &imu, lin, dt);
+    }
+
+    /// A cycle the gateway does not step the controller and cannot trust the IMU: the
+    /// envelope's kinematic sideslip has lost the car and starts again from zero.
+    pub fn forget_envelope(&mut self) {
+        self.envelope.reset();
     }
 
     /// One control cycle.

@@ -96,11 +96,23 @@ const MAX_R_BIAS_RADPS: f64 = 0.026;
 /// See [`MAX_R_BIAS_RADPS`].
 const MAX_AY_BIAS_MPS2: f64 = 0.45;
 
+/// [s] the longest dropout of the control over which the kinematic sideslip is carried on
+/// ([`Envelope::coast`]): without the estimator's washout and the wheel speeds, what is
+/// left of a sensor offset (`envelope_bias_rate_radps`, 0.25 deg/s) drifts it by 0.5 deg
+/// in 2 s, the forward speed dead-reckoned from a_x by 0.6 m/s with a healthy IMU's
+/// 0.3 m/s2 offset; beyond that the state is forgotten.
+const MAX_COAST_S: f64 = 2.0;
+
 /// The envelope's state: the kinematic sideslip.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Envelope {
     /// [rad] integral of a_y / u - r (with the bias-band washout).
     beta_kin_rad: f64,
+    /// [m/s] the forward speed of the last cycle (dead-reckoned from a_x across a dropout).
+    u_mps: f64,
+    /// [s] how long the envelope has been carried on without the controller
+    /// ([`Envelope::coast`]).
+    coast_s: f64,
     /// [rad/s] the sideslip rate, low-passed (what the washout decision reads: a bias is
     /// steady, the sensors' noise is not).
     rate_lp_radps: f64,
@@ -169,6 +181,17 @@ pub struct EnvelopeReport {
     pub upper_radps: f64,
     /// The reference was clamped.
     pub active: bool,
+}
+
+/// One cycle's IMU readings, as the sensors give them, while the control is dropped.
+#[derive(Clone, Copy, Debug)]
+pub struct Imu {
+    /// [rad/s] yaw rate.
+    pub r_radps: f64,
+    /// [m/s2] lateral acceleration.
+    pub ay_mps2: f64,
+    /// [m/s2] longitudinal acceleration.
+    pub ax_mps2: f64,
 }
 
 /// One cycle's measurements and the car's constants the envelope reads.
@@ -278,6 +301,51 @@ impl Envelope {
         (self.last.beta_rad - self.last.beta_lin_rad).abs() > dbeta
     }
 
+    /// [m/s] the forward speed the envelope last used (dead-reckoned across a dropout).
+    pub fn speed_mps(&self) -> f64 {
+        self.u_mps
+    }
+
+    /// One cycle in which the controller does not run (the gateway dropped the control:
+    /// DEGRADED) but the IMU is trusted: the kinematic sideslip is carried on, so that when
+    /// the control comes back the envelope knows where the car went meanwhile
+    /// (docs/stability.md, "Across a dropout"). beta' = a_y / u - r - beta u' / u as in
+    /// [`Envelope::limit`], less the learnt offset, with no washout (the estimator is not
+    /// running) and the forward speed dead-reckoned, u' = a_x + v r with v = u beta (the
+    /// wheel speeds are what usually failed). `beta_lin` gives the linear car's sideslip at
+    /// the speed [m/s] for [`Envelope::past_margin`]. After [`MAX_COAST_S`] of it, or below
+    /// `min_control_speed_mps`, the state is forgotten.
+    pub fn coast(
+        &mut self,
+        p: &ControllerParams,
+        imu: &Imu,
+        beta_lin: impl FnOnce(f64) -> f64,
+        dt: f64,
+    ) {
+        let u = self.u_mps;
+        self.coast_s += dt;
+        if !p.envelope || u.abs() < p.min_control_speed_mps || self.coast_s > MAX_COAST_S {
+            self.reset();
+            return;
+        }
+        let du = imu.ax_mps2 + u * self.beta_kin_rad * imu.r_radps;
+        let rate =
+            imu.ay_mps2 / u - imu.r_radps - self.rate_bias_radps - self.beta_kin_rad * du / u;
+        self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
+        self.beta_kin_rad += dt * rate;
+        self.u_mps = u + dt * du;
+        // A dropout is not a steady turn: the check starts again.
+        self.steady.held_s = 0.0;
+        self.last = EnvelopeReport {
+            beta_rad: self.beta_kin_rad,
+            beta_lin_rad: beta_lin(self.u_mps.abs().max(1.0)),
+            beta_rate_radps: rate,
+            lower_radps: f64::NEG_INFINITY,
+            upper_radps: f64::INFINITY,
+            active: false,
+        };
+    }
+
     /// The kinematic sideslip's step for the motion `m` over `dt` [s] (the offsets learnt,
     /// the rate integrated, the washout); its rate [rad/s], offset removed.
     fn update_sideslip(&mut self, p: &ControllerParams, m: &Motion, dt: f64) -> f64 {
@@ -329,6 +397,8 @@ impl Envelope {
     /// the kinematic sideslip decays.
     pub fn limit(&mut self, p: &ControllerParams, r_d: f64, m: &Motion, dt: f64) -> f64 {
         let washout = (dt / p.envelope_washout_s).min(1.0);
+        self.u_mps = m.u_mps;
+        self.coast_s = 0.0;
         if !p.envelope || m.u_mps.abs() < p.min_control_speed_mps {
             self.beta_kin_rad *= 1.0 - washout;
             self.last = EnvelopeReport::default();

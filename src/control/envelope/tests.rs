@@ -320,3 +320,66 @@ fn past_the_margin_either_way_is_seen() {
     }
     assert!(!Envelope::default().past_margin(db));
 }
+
+#[test]
+fn across_a_dropout_the_sideslip_follows_the_imu() {
+    let p = params();
+    let mut e = Envelope::default();
+    // In a steady left turn at 20 m/s on the estimate (0.2 deg), within the margin.
+    let m = motion(0.2, 4.0, 0.2 * DEG, 0.0);
+    settle(&mut e, &p, &m, 400);
+    let beta0 = e.report().beta_rad;
+    assert!(!e.past_margin(p.envelope_beta_margin_rad));
+    assert_eq!(e.speed_mps(), 20.0);
+    // The control drops; for 0.4 s the IMU shows the car sliding outward at
+    // a_y / u - r = 0.2 - 0.3 = -0.1 rad/s, coasting at a_x -1 m/s2.
+    let imu = Imu {
+        r_radps: 0.3,
+        ay_mps2: 4.0,
+        ax_mps2: -1.0,
+    };
+    for _ in 0..80 {
+        e.coast(&p, &imu, |_| 0.0, 0.005);
+    }
+    // beta' = a_y / u - r - beta u' / u with u dead-reckoned (20 -> about 19.6 m/s).
+    let u = e.speed_mps();
+    assert!((u - 19.56).abs() < 0.05, "{u}");
+    let moved = (e.report().beta_rad - beta0) / DEG;
+    let by_hand = (4.0 / 19.8 - 0.3) * 0.4 / DEG;
+    assert!((moved - by_hand).abs() < 0.1, "{moved} against {by_hand}");
+    // The envelope sees the car past its margin (the reach loses its margin, the band
+    // demands the slide back) before the controller runs again.
+    assert!(e.past_margin(p.envelope_beta_margin_rad));
+    // The next controlled cycle starts from there, not from where the control dropped.
+    let m = motion(0.3, 4.0, 0.0, 0.0);
+    let out = e.limit(&p, 0.4, &m, 0.005);
+    assert!(e.report().beta_rad < -2.0 * DEG, "{}", e.report().beta_rad);
+    assert!(out < m.r_radps, "{out}: the recovery edge takes yaw out");
+}
+
+#[test]
+fn a_long_or_slow_dropout_forgets_the_sideslip() {
+    let p = params();
+    let imu = Imu {
+        r_radps: 0.3,
+        ay_mps2: 4.0,
+        ax_mps2: 0.0,
+    };
+    let mut e = Envelope::default();
+    settle(&mut e, &p, &motion(0.3, 4.0, -2.0 * DEG, 0.0), 200);
+    // 2 s of dropout are carried on; beyond, the state is forgotten.
+    for _ in 0..390 {
+        e.coast(&p, &imu, |_| 0.0, 0.005);
+    }
+    assert_ne!(e.report().beta_rad, 0.0);
+    for _ in 0..20 {
+        e.coast(&p, &imu, |_| 0.0, 0.005);
+    }
+    assert_eq!(e, Envelope::default());
+    // Below the minimum control speed there is no sideslip to carry on.
+    let mut slow = motion(0.3, 4.0, -2.0 * DEG, 0.0);
+    slow.u_mps = 0.5 * p.min_control_speed_mps;
+    e.limit(&p, 0.3, &slow, 0.005);
+    e.coast(&p, &imu, |_| 0.0, 0.005);
+    assert_eq!(e, Envelope::default());
+}
