@@ -37,7 +37,8 @@ pub struct Args {
     #[arg(long = "test", value_delimiter = ',', value_name = "NAME")]
     pub tests: Vec<String>,
     /// Only these vehicles, comma separated (nominal, seed-2, seed-3, loaded, other-tire,
-    /// steering-ratio, imu-bias, mu-reads-0-9, mu-reads-0-3). Default: all of them.
+    /// steering-ratio, imu-bias, imu-bias-opposite, yaw-rate-offset, mu-reads-0-9,
+    /// mu-reads-0-3). Default: all of them.
     #[arg(
         long = "mismatch",
         value_delimiter = ',',

@@ -103,6 +103,19 @@ fn imu_bias(_: &mut VehicleParams, p: &mut PlantParams) {
     p.sensors.lat_accel_bias_mps2 = 0.3;
 }
 
+/// The IMU's two biases of opposite sense: yaw rate +1 deg/s, lateral acceleration
+/// -0.3 m/s2. In a left turn at speed u they add to the sideslip rate the sensors show,
+/// a_y / u - r (-0.3 / u - 0.017 rad/s), where [`imu_bias`]'s partly cancel.
+fn imu_bias_opposite(_: &mut VehicleParams, p: &mut PlantParams) {
+    p.sensors.yaw_rate_bias_radps = 1f64.to_radians();
+    p.sensors.lat_accel_bias_mps2 = -0.3;
+}
+
+/// A yaw-rate offset alone (+1 deg/s), the lateral accelerometer true.
+fn yaw_rate_offset(_: &mut VehicleParams, p: &mut PlantParams) {
+    p.sensors.yaw_rate_bias_radps = 1f64.to_radians();
+}
+
 /// The documented set, nominal first.
 pub fn documented() -> Vec<Mismatch> {
     vec![
@@ -149,6 +162,18 @@ pub fn documented() -> Vec<Mismatch> {
             friction: None,
         },
         Mismatch {
+            name: "IMU bias opposite",
+            what: "yaw rate +1 deg/s, lateral acceleration -0.3 m/s2",
+            apply: imu_bias_opposite,
+            friction: None,
+        },
+        Mismatch {
+            name: "yaw-rate offset",
+            what: "yaw rate +1 deg/s, lateral acceleration true",
+            apply: yaw_rate_offset,
+            friction: None,
+        },
+        Mismatch {
             name: "mu reads 0.9",
             what: "ROAD_FRICTION reports 0.9 whatever the road",
             apply: nominal,
@@ -189,6 +214,12 @@ mod tests {
         assert!((v.steering_ratio - 15.3).abs() < 1e-9);
         let (_, p) = find("IMU bias").plant_of(&config);
         assert!((p.sensors.yaw_rate_bias_radps.to_degrees() - 1.0).abs() < 1e-12);
+        let (_, p) = find("IMU bias opposite").plant_of(&config);
+        assert!((p.sensors.yaw_rate_bias_radps.to_degrees() - 1.0).abs() < 1e-12);
+        assert_eq!(p.sensors.lat_accel_bias_mps2, -0.3);
+        let (_, p) = find("yaw-rate offset").plant_of(&config);
+        assert!((p.sensors.yaw_rate_bias_radps.to_degrees() - 1.0).abs() < 1e-12);
+        assert_eq!(p.sensors.lat_accel_bias_mps2, 0.0);
         let (_, p) = find("other tire").plant_of(&config);
         assert!(p.tire.pky1.abs() < config.plant.tire.pky1.abs());
         assert_eq!(find("seed 3").plant_of(&config).1.sensors.seed, 3);
