@@ -370,6 +370,32 @@ mod tests {
         );
     }
 
+    /// A yaw rate or a lateral acceleration out of range is a range finding on its own group
+    /// only: the yaw cross-check is not made on it, so the other of the two keeps its trust
+    /// (the supervisor reacts to the one bad sensor, not to both).
+    #[test]
+    fn a_yaw_rate_or_acceleration_out_of_range_is_not_cross_checked() {
+        let l = lim();
+        let yaw: fn(&mut Inputs, f64) = |i, v| i.yaw_rate_radps = v;
+        let ay: fn(&mut Inputs, f64) = |i, v| i.ay_mps2 = v;
+        for (name, set, max, grp) in [
+            ("yaw rate", yaw, l.yaw_rate_max_radps, group::YAW_RATE),
+            ("a_y", ay, l.accel_max_mps2, group::ACCEL),
+        ] {
+            for sign in [1.0, -1.0] {
+                let mut i = nominal();
+                set(&mut i, sign * 1.5 * max);
+                let f = check(&i, &l, R);
+                assert_eq!((f.range, f.implausible), (grp, 0), "{name} out of range");
+                // In range but inconsistent with the other, it is a finding on both.
+                set(&mut i, sign * 0.9 * max);
+                let f = check(&i, &l, R);
+                let both = group::YAW_RATE | group::ACCEL;
+                assert_eq!((f.range, f.implausible), (0, both), "{name} in range");
+            }
+        }
+    }
+
     #[test]
     fn nominal_is_clear() {
         assert!(check(&nominal(), &lim(), R).is_clear());
