@@ -538,6 +538,41 @@ mod tests {
         assert_eq!(check_consistency(&slow, &l, R, 0), 0);
     }
 
+    /// A yaw rate exactly `yaw_consistency_tol_radps` away from a_y / u is within the
+    /// tolerance, one ulp more is a finding on both the yaw rate and the accelerations (the
+    /// sweep above steps a relative 1e-6, and `yaw_consistency_limits` in `safety_boundaries`
+    /// never lands on the tolerance to the bit): around a_y = 0 with the default tolerance, and
+    /// around a_y / u = 4 / 16 with one exact in binary (0.375: 0.625 and -0.125 are at it).
+    #[test]
+    fn a_yaw_rate_exactly_at_the_tolerance_is_within_it() {
+        let both = group::YAW_RATE | group::ACCEL;
+        let l = lim();
+        let tol = l.yaw_consistency_tol_radps;
+        let exact = SafetyParams {
+            yaw_consistency_tol_radps: 0.375,
+            ..l.clone()
+        };
+        let cases = [
+            (&l, 0.0, tol, tol.next_up()),
+            (&l, 0.0, -tol, (-tol).next_down()),
+            (&exact, 4.0, 0.625, f64::next_up(0.625)),
+            // One ulp of the difference past the tolerance (next_down(-0.125) - 0.25 rounds
+            // back to -0.375).
+            (&exact, 4.0, -0.125, 0.25 - f64::next_up(0.375)),
+        ];
+        for (l, ay, at, past) in cases {
+            let mut i = nominal();
+            // Rims of 16 m/s exactly (32 rad/s on 0.5 m), so a_y / u is exact.
+            i.wheel_speed_radps = [32.0; 4];
+            i.motor_speed_radps = i.wheel_speed_radps;
+            i.ay_mps2 = ay;
+            i.yaw_rate_radps = at;
+            assert_eq!(check_consistency(&i, l, 0.5, 0), 0, "ay {ay}, r {at}");
+            i.yaw_rate_radps = past;
+            assert_eq!(check_consistency(&i, l, 0.5, 0), both, "ay {ay}, r {past}");
+        }
+    }
+
     #[test]
     fn steady_turn_is_plausible() {
         // 20 m/s on a 50 m radius: r = 0.4 rad/s, ay = 8 m/s2; inner and outer wheels differ
