@@ -370,6 +370,32 @@ mod tests {
         );
     }
 
+    /// A yaw rate or a lateral acceleration out of range is a range finding on its own group
+    /// only: the yaw cross-check is not made on it, so the other of the two keeps its trust
+    /// (the supervisor reacts to the one bad sensor, not to both).
+    #[test]
+    fn a_yaw_rate_or_acceleration_out_of_range_is_not_cross_checked() {
+        let l = lim();
+        let yaw: fn(&mut Inputs, f64) = |i, v| i.yaw_rate_radps = v;
+        let ay: fn(&mut Inputs, f64) = |i, v| i.ay_mps2 = v;
+        for (name, set, max, grp) in [
+            ("yaw rate", yaw, l.yaw_rate_max_radps, group::YAW_RATE),
+            ("a_y", ay, l.accel_max_mps2, group::ACCEL),
+        ] {
+            for sign in [1.0, -1.0] {
+                let mut i = nominal();
+                set(&mut i, sign * 1.5 * max);
+                let f = check(&i, &l, R);
+                assert_eq!((f.range, f.implausible), (grp, 0), "{name} out of range");
+                // In range but inconsistent with the other, it is a finding on both.
+                set(&mut i, sign * 0.9 * max);
+                let f = check(&i, &l, R);
+                let both = group::YAW_RATE | group::ACCEL;
+                assert_eq!((f.range, f.implausible), (0, both), "{name} in range");
+            }
+        }
+    }
+
     #[test]
     fn nominal_is_clear() {
         assert!(check(&nominal(), &lim(), R).is_clear());
@@ -510,6 +536,41 @@ mod tests {
         slow.motor_speed_radps = [w; 4];
         slow.yaw_rate_radps = 1.0;
         assert_eq!(check_consistency(&slow, &l, R, 0), 0);
+    }
+
+    /// A yaw rate exactly `yaw_consistency_tol_radps` away from a_y / u is within the
+    /// tolerance, one ulp more is a finding on both the yaw rate and the accelerations (the
+    /// sweep above steps a relative 1e-6, and `yaw_consistency_limits` in `safety_boundaries`
+    /// never lands on the tolerance to the bit): around a_y = 0 with the default tolerance, and
+    /// around a_y / u = 4 / 16 with one exact in binary (0.375: 0.625 and -0.125 are at it).
+    #[test]
+    fn a_yaw_rate_exactly_at_the_tolerance_is_within_it() {
+        let both = group::YAW_RATE | group::ACCEL;
+        let l = lim();
+        let tol = l.yaw_consistency_tol_radps;
+        let exact = SafetyParams {
+            yaw_consistency_tol_radps: 0.375,
+            ..l.clone()
+        };
+        let cases = [
+            (&l, 0.0, tol, tol.next_up()),
+            (&l, 0.0, -tol, (-tol).next_down()),
+            (&exact, 4.0, 0.625, f64::next_up(0.625)),
+            // One ulp of the difference past the tolerance (next_down(-0.125) - 0.25 rounds
+            // back to -0.375).
+            (&exact, 4.0, -0.125, 0.25 - f64::next_up(0.375)),
+        ];
+        for (l, ay, at, past) in cases {
+            let mut i = nominal();
+            // Rims of 16 m/s exactly (32 rad/s on 0.5 m), so a_y / u is exact.
+            i.wheel_speed_radps = [32.0; 4];
+            i.motor_speed_radps = i.wheel_speed_radps;
+            i.ay_mps2 = ay;
+            i.yaw_rate_radps = at;
+            assert_eq!(check_consistency(&i, l, 0.5, 0), 0, "ay {ay}, r {at}");
+            i.yaw_rate_radps = past;
+            assert_eq!(check_consistency(&i, l, 0.5, 0), both, "ay {ay}, r {past}");
+        }
     }
 
     #[test]
