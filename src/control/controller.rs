@@ -180,12 +180,7 @@ impl Controller {
     /// sideslip that followed the car through the gap, not the one it had when the control
     /// dropped (docs/stability.md, "Across a dropout"). Allocation-free.
     pub fn track_dropout(&mut self, inputs: &Inputs) {
-        let ts = self.params.sample_time_s;
-        let dt = if inputs.dt_s.is_finite() && inputs.dt_s > 0.0 {
-            inputs.dt_s.clamp(0.1 * ts, 4.0 * ts)
-        } else {
-            ts
-        };
+        let dt = self.cycle_dt(inputs);
         let imu = Imu {
             r_radps: inputs.yaw_rate_radps,
             ay_mps2: inputs.ay_mps2,
@@ -210,15 +205,21 @@ impl Controller {
         self.envelope.reset();
     }
 
-    /// One control cycle.
-    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
-        self.status.cycles += 1;
+    /// [s] the cycle's time step: the measured one, kept within 0.1-4 sample times (a clock
+    /// that stalled or jumped), the sample time when it is not a positive number.
+    fn cycle_dt(&self, inputs: &Inputs) -> f64 {
         let ts = self.params.sample_time_s;
-        let dt = if inputs.dt_s.is_finite() && inputs.dt_s > 0.0 {
+        if inputs.dt_s.is_finite() && inputs.dt_s > 0.0 {
             inputs.dt_s.clamp(0.1 * ts, 4.0 * ts)
         } else {
             ts
-        };
+        }
+    }
+
+    /// One control cycle.
+    pub fn step(&mut self, inputs: &Inputs) -> Outputs {
+        self.status.cycles += 1;
+        let dt = self.cycle_dt(inputs);
         let driver = if inputs.driver_torque_nm.is_finite() {
             inputs.driver_torque_nm
         } else {

@@ -297,8 +297,8 @@ impl Gateway {
             verdict.faults |= status::FAULT_UNPROTECTED;
         }
         self.counters.state_changes += u64::from(verdict.state != before);
-        let (rx, counters) = (&self.rx, &mut self.counters);
-        rx.count_findings(findings.out_of_range, &verdict, counters);
+        self.rx
+            .count_findings(findings.out_of_range, &verdict, &mut self.counters);
         if !verdict.trusts(sensor_group::FRICTION) {
             inputs.mu = None;
         }
