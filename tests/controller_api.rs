@@ -148,7 +148,8 @@ fn a_restart_after_a_dropout_keeps_the_envelopes_sideslip_and_the_friction_shown
     }
     let before = *c.envelope().report();
     let shown = c.estimate().mu_shown;
-    assert!(before.beta_rad.abs() > 0.01, "{before:?}");
+    // (0.57 deg: the pull onto the estimate allows for the IMU offsets, never learnt here.)
+    assert!(before.beta_rad.abs() > 0.005, "{before:?}");
     assert!(shown > 0.3, "{shown}");
     // Taking the control up again after a dropout: the envelope is where it was, the first
     // cycle integrates on from there, and the friction shown is not forgotten.

@@ -438,8 +438,10 @@ fn every_mode_tracks_the_reference_stably_in_the_paper_step_steer() {
             run.peak_rho2_req
         );
         // Every 25th cycle of the MPC modes' solves against a dense one: 32 of the 800
-        // cycles (the first one has no system yet).
-        let checks = if mode == Mode::Nonpredictive { 0 } else { 31 };
+        // cycles, less those before the first system: the first cycle, and the straight
+        // running before the step while the IMU's offsets are learnt (no yaw control acts
+        // then: docs/stability.md, "Sensor offsets"), about 0.5 s.
+        let checks = if mode == Mode::Nonpredictive { 0 } else { 27 };
         assert!(
             run.solver_checks >= checks,
             "{mode:?}: {} checks",

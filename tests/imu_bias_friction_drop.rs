@@ -1,21 +1,34 @@
-//! A biased IMU in the friction drop (docs/standard-tests.md, docs/stability.md): the circle
-//! before the drop is a long corner with no straight to learn the sensors' offset on. Before
-//! the envelope learnt the offset in a steady turn, the mismatch set's IMU (yaw rate +1 deg/s,
-//! lateral acceleration +0.3 m/s2) slid to 17 deg where the passive car stays at 2.3.
+//! A biased IMU (docs/standard-tests.md, docs/stability.md, "Sensor offsets").
+//!
+//! * The friction drop: the circle before the drop is a long corner with no straight to learn
+//!   the sensors' offsets on. Before the envelope learnt the offset in a steady turn, the
+//!   mismatch set's IMU (yaw rate +1 deg/s, lateral acceleration +0.3 m/s2) slid to 17 deg
+//!   where the passive car stays at 2.3; before the envelope's integral allowed for the
+//!   offsets not yet learnt, the biases of opposite sense (+1 deg/s, -0.3 m/s2) slid to
+//!   10.0 deg to the right and the yaw-rate offset alone to 5.2 deg.
+//! * The ISO 4138 circle to the right with the biases of opposite sense spun (141 deg of
+//!   sideslip) while the controller held the true yaw rate 1 deg/s above Eq 18's reference;
+//!   its second of straight running before the steering now separates both offsets.
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
 use tvgw::control::Mode;
+use tvgw::gateway::Gateway;
+use tvgw::sim::closed_loop::{self, SimVehicle};
 use tvgw::sim::mismatch;
+use tvgw::sim::standard::steady_circle::scenario_circle;
 use tvgw::sim::standard::suite::BETA_EXCESS_RAD;
-use tvgw::sim::standard::{friction_drop, BETA_STABLE_RAD};
+use tvgw::sim::standard::{friction_drop, peak_beta, BETA_STABLE_RAD};
 
-/// [rad] the same signs' excess over the passive car: measured +0.63 deg (yaw rate -1 deg/s
-/// with a_y -0.3 m/s2, to the right), bounded with 0.12 deg of margin. Not the target (the
-/// issue's 0.5 deg). Opposite signs (+1 deg/s with -0.3 m/s2: an offset of -1.7 deg/s) still
-/// slide to 19 deg to the right: not met, docs/standard-tests.md.
-const OTHER_SIGN_EXCESS_RAD: f64 = 0.75 * std::f64::consts::PI / 180.0;
+/// [deg/s], [m/s2] the IMU biases checked: the mismatch set's three and the other signs.
+const BIASES: [(f64, f64); 5] = [
+    (1.0, 0.3),
+    (1.0, -0.3),
+    (1.0, 0.0),
+    (-1.0, -0.3),
+    (-1.0, 0.3),
+];
 
 #[test]
 fn a_biased_imu_does_not_slide_past_the_passive_car_in_the_friction_drop() {
@@ -24,11 +37,7 @@ fn a_biased_imu_does_not_slide_past_the_passive_car_in_the_friction_drop() {
     let map = SignalMap::embedded(&net).unwrap();
     let nominal = &mismatch::documented()[0];
     let passive = friction_drop::run(&nominal.bench(&config, &net, &map, Mode::Off)).unwrap();
-    // The mismatch set's signs (the bound), then both negative.
-    for (r_bias_deg, ay_bias, bound) in [
-        (1.0, 0.3, BETA_EXCESS_RAD),
-        (-1.0, -0.3, OTHER_SIGN_EXCESS_RAD),
-    ] {
+    for (r_bias_deg, ay_bias) in BIASES {
         let mut bench = nominal.bench(&config, &net, &map, Mode::MpcCoupled);
         bench.plant.sensors.yaw_rate_bias_radps = f64::to_radians(r_bias_deg);
         bench.plant.sensors.lat_accel_bias_mps2 = ay_bias;
@@ -42,7 +51,61 @@ fn a_biased_imu_does_not_slide_past_the_passive_car_in_the_friction_drop() {
                 p.peak_beta_rad.to_degrees()
             );
             assert!(run.stable && run.peak_beta_rad < BETA_STABLE_RAD, "{what}");
-            assert!(run.peak_beta_rad - p.peak_beta_rad <= bound, "{what}");
+            assert!(
+                run.peak_beta_rad - p.peak_beta_rad <= BETA_EXCESS_RAD,
+                "{what}"
+            );
         }
     }
+}
+
+#[test]
+fn the_straight_before_the_iso_4138_circle_separates_both_offsets() {
+    let config = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let opposite = mismatch::documented()
+        .into_iter()
+        .find(|m| m.slug() == "imu-bias-opposite")
+        .unwrap();
+    let (vehicle, plant) = opposite.plant_of(&config);
+    let (r_bias, ay_bias) = (
+        plant.sensors.yaw_rate_bias_radps,
+        plant.sensors.lat_accel_bias_mps2,
+    );
+    let peak = |mode: Mode, plant| {
+        let s = scenario_circle(&vehicle, -1.0, 1.0).unwrap();
+        let v = SimVehicle::new(&vehicle, plant, s, &net, &map).unwrap();
+        let mut gw = Gateway::new(&config.core(), net.clone(), map.clone(), mode).unwrap();
+        let mut learnt = None;
+        let mut cycles = 0;
+        let r = closed_loop::run_with(v, &mut gw, |gw| {
+            cycles += 1;
+            // 1.0 s: the end of the straight, the steering begins.
+            if cycles == 200 {
+                let o = gw.controller().sensor_offsets();
+                learnt = Some((o.yaw_rate_radps(), o.lat_accel_mps2()));
+            }
+        });
+        (peak_beta(&r.rows, 0.0), learnt.unwrap())
+    };
+    let (passive, _) = peak(Mode::Off, &plant);
+    let (beta, (r_learnt, ay_learnt)) = peak(Mode::MpcCoupled, &plant);
+    // Learnt within 0.1 deg/s and 0.05 m/s2 in the second of straight running.
+    assert!(
+        (r_learnt - r_bias).abs() < 0.1f64.to_radians(),
+        "yaw-rate offset {:.3} deg/s, learnt {:.3}",
+        r_bias.to_degrees(),
+        r_learnt.to_degrees()
+    );
+    assert!(
+        (ay_learnt - ay_bias).abs() < 0.05,
+        "a_y offset {ay_bias}, learnt {ay_learnt:.3}"
+    );
+    assert!(
+        beta - passive <= BETA_EXCESS_RAD,
+        "peak |beta| {:.2} deg against the passive car's {:.2}",
+        beta.to_degrees(),
+        passive.to_degrees()
+    );
 }

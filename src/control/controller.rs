@@ -11,6 +11,7 @@ use super::envelope::{linear_sideslip, Envelope, Imu, Motion};
 use super::estimator::{Estimate, Estimator};
 use super::model::Geometry;
 use super::mpc;
+use super::offsets::{Learning, SensorOffsets};
 use super::output::{MotorLimits, OutputStage, SlipLimit};
 use super::params::ControllerParams;
 use super::prediction::{predict, Prediction, Targets};
@@ -53,6 +54,8 @@ pub struct Controller {
     coupled: Box<CoupledMpc>,
     /// The stability envelope on r_d (beyond the paper).
     envelope: Envelope,
+    /// The IMU's learnt offsets (beyond the paper).
+    offsets: SensorOffsets,
     /// [s] motor time constant (the coupled MPC's free prediction).
     motor_tau_s: f64,
     status: ControllerStatus,
@@ -98,6 +101,7 @@ impl Controller {
             system: BlockTridiagonal::default(),
             coupled: Box::default(),
             envelope: Envelope::default(),
+            offsets: SensorOffsets::default(),
             motor_tau_s: vehicle.motor_time_constant_s,
             status: ControllerStatus::default(),
             initialised: false,
@@ -140,6 +144,11 @@ impl Controller {
         &self.envelope
     }
 
+    /// The IMU's offsets learnt so far.
+    pub fn sensor_offsets(&self) -> &SensorOffsets {
+        &self.offsets
+    }
+
     /// The parameters in use.
     pub fn params(&self) -> &ControllerParams {
         &self.params
@@ -150,6 +159,7 @@ impl Controller {
     pub fn reset(&mut self) {
         self.estimator.reset();
         self.envelope.reset();
+        self.offsets = SensorOffsets::default();
         self.reset_low_level();
     }
 
@@ -168,7 +178,8 @@ impl Controller {
     /// sensors' learnt offsets. It was integrated from the IMU up to the last cycle the
     /// controller ran; a restart from zero in the middle of a slide reads the car inside its
     /// margin where it is far past it (docs/stability.md, "Across a dropout"). The friction
-    /// the car has shown (a lower bound from the IMU, decaying) is kept with it.
+    /// the car has shown (a lower bound from the IMU, decaying) is kept with it, and so are
+    /// the IMU's learnt offsets (the sensor's, not the drive's).
     pub fn reset_after_dropout(&mut self) {
         self.estimator.reset_keeping_friction();
         self.reset_low_level();
@@ -181,6 +192,7 @@ impl Controller {
     /// dropped (docs/stability.md, "Across a dropout"). Allocation-free.
     pub fn track_dropout(&mut self, inputs: &Inputs) {
         let dt = self.cycle_dt(inputs);
+        let inputs = &self.offsets.correct(inputs);
         let imu = Imu {
             r_radps: inputs.yaw_rate_radps,
             ay_mps2: inputs.ay_mps2,
@@ -240,6 +252,12 @@ impl Controller {
             self.restart();
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
+        // The IMU's offsets, learnt where the truth is known, taken off before anything reads
+        // the yaw rate or the lateral acceleration (docs/stability.md, "Sensor offsets").
+        if self.params.sensor_offset_learning {
+            self.offsets.update(&self.geom, inputs, dt);
+        }
+        let inputs = &self.offsets.correct(inputs);
         let est = *self.estimator.update(inputs, dt);
         if !self.estimator.is_finite() {
             self.status.nonfinite_resets += 1;
@@ -247,7 +265,7 @@ impl Controller {
             return self.finish(&even, driver, &omega, inputs, dt, 0.0, 0.0, 0.0);
         }
 
-        let (targets, gz_ref, cg) = self.high_level(&est, inputs, dt, driver);
+        let (targets, gz_ref, cg, quiet) = self.high_level(&est, inputs, dt, driver);
         let r_d = targets.yaw_rate_ref;
 
         let low_speed = est.u_mps.abs() < self.params.min_control_speed_mps;
@@ -256,7 +274,7 @@ impl Controller {
         }
         let df = match self.mode {
             Mode::Off => None,
-            _ if low_speed => None,
+            _ if low_speed || quiet => None,
             _ => Some(self.low_level(&est, &targets, &cg, gz_ref)),
         };
         let target = self.target_torque(df, even);
@@ -282,13 +300,16 @@ impl Controller {
 
     /// High level: Eq 18 (r_d) inside the stability envelope (beyond the paper), Eq 17 (Gz*,
     /// corrected sign), Fx* from the driver, Fy* held; with the C.G. forces of the estimate.
+    /// Last, whether the cycle is quiet: the driver goes straight and the yaw-rate error is
+    /// within what the gyro's unlearnt offset could make, so no yaw control acts (the
+    /// driver's even split) and the car runs straight for the offsets to be learnt.
     fn high_level(
         &mut self,
         est: &Estimate,
         inputs: &Inputs,
         dt: f64,
         driver: f64,
-    ) -> (Targets, f64, Vector3<f64>) {
+    ) -> (Targets, f64, Vector3<f64>, bool) {
         let g = self.geom;
         let r_d = desired_yaw_rate(
             est.delta_rad,
@@ -297,6 +318,17 @@ impl Controller {
             g.understeer_rad_per_mps2,
             est.mu,
         );
+        // While the gyro's offset is not yet learnt and the driver goes straight, the error
+        // an offset could make is not acted on: tracking it would turn the car and hide the
+        // offset from the straight-running check (`offsets`).
+        let band = if self.params.sensor_offset_learning {
+            self.offsets.deadband_radps(r_d)
+        } else {
+            0.0
+        };
+        let error = r_d - est.yaw_rate_radps;
+        let quiet = band > 0.0 && error.abs() <= band && self.offsets.learning_pending();
+        let r_d = r_d - error.clamp(-band, band);
         let r_d = if self.mode == Mode::Off {
             r_d
         } else {
@@ -310,7 +342,7 @@ impl Controller {
             fy: cg.y,
             yaw_rate_ref: r_d,
         };
-        (targets, gz_ref, cg)
+        (targets, gz_ref, cg, quiet)
     }
 
     /// What the stability envelope reads from the sensors and the estimate.
@@ -352,6 +384,15 @@ impl Controller {
                 * g.half_track_m
                 / self.params.yaw_gain.max(1.0),
             mu_reach,
+            // What the envelope's bias band (what is left of an offset once it is learnt)
+            // does not already cover.
+            rate_offset_unknown_radps: if self.params.sensor_offset_learning {
+                (self.offsets.unknown_rate_radps(est.u_mps) - self.params.envelope_bias_rate_radps)
+                    .max(0.0)
+            } else {
+                0.0
+            },
+            offsets_learning: self.offsets.learning() != Learning::Held,
         }
     }
 

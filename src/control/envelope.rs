@@ -34,7 +34,9 @@
 //! estimator's sideslip (a tire model with the friction it is told) only while |beta'|
 //! (low-passed over 0.25 s) is within what sensor biases could show. A slide the estimator
 //! misses because the friction reads high is integrated whole; in a steady state the
-//! estimate takes over, so that what is left of a bias cannot build up a sideslip.
+//! estimate takes over, so that what is left of a bias cannot build up a sideslip. Until the
+//! IMU's offsets are learnt going straight (`control::offsets`), the rate they may still
+//! make widens that gate and speeds the pull (outward only, in a turn).
 //!
 //! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
@@ -215,6 +217,13 @@ pub struct Motion {
     pub reach_radps: f64,
     /// [-] the friction the car has shown plus a margin (at most the one in use).
     pub mu_reach: f64,
+    /// [rad/s] the sideslip-rate offset the IMU may still have, not yet learnt going
+    /// straight (`control::offsets`), beyond `envelope_bias_rate_radps` (zero when the
+    /// offsets are not learnt at all).
+    pub rate_offset_unknown_radps: f64,
+    /// `control::offsets` learns the IMU's offsets this cycle: the envelope does not learn
+    /// the same offset straight ahead as well (it would be taken off twice).
+    pub offsets_learning: bool,
 }
 
 /// [rad] the steady-state sideslip of the linear bicycle model at lateral acceleration
@@ -358,7 +367,7 @@ impl Envelope {
             && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
         let steady_s = self.steady.update(m, dt);
         let steady = steady_s >= STEADY_HOLD_S;
-        if straight {
+        if straight && !m.offsets_learning {
             self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
         } else if steady {
             // In a steady turn too (a long corner has no straight to learn on), bounded by
@@ -376,12 +385,20 @@ impl Envelope {
         let turn = m.ay_mps2.signum();
         let outward = (m.beta_est_rad - self.beta_kin_rad) * turn <= 0.0;
         let in_turn = m.ay_mps2.abs() >= STRAIGHT_AY_MPS2;
-        let leak = if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps {
+        // An IMU offset not yet learnt drifts the integral by up to that rate: a rate within
+        // it may be the offset, and the pull (outward, or straight ahead) is fast enough to
+        // hold what such a drift leaves to half the margin dbeta. Without it the friction
+        // drop's circle (no straight before it) drifted 5 deg inward of the car with the
+        // mismatch set's opposite IMU biases, and the envelope saw margin the car did not
+        // have (docs/stability.md, "Sensor offsets").
+        let unknown = m.rate_offset_unknown_radps;
+        let unknown_pull = (dt * unknown / (0.5 * p.envelope_beta_margin_rad)).min(1.0);
+        let leak = if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps + unknown {
             0.0
         } else if steady {
-            washout.max((dt / STEADY_PULL_S).min(1.0))
+            washout.max((dt / STEADY_PULL_S).min(1.0)).max(unknown_pull)
         } else if outward || !in_turn {
-            washout
+            washout.max(unknown_pull)
         } else {
             0.0
         };

@@ -10,6 +10,7 @@
 //! * [`estimator`]: u, v, Fz, Fx, Fy, mu, rho^2 from the bus signals;
 //! * [`reference`]: desired yaw rate (Eq 18) and yaw moment demand (Eq 17);
 //! * [`envelope`]: beyond the paper, the sideslip phase-plane bound on the reference;
+//! * [`offsets`]: beyond the paper, the IMU's offsets learnt going straight and at rest;
 //! * [`allocation`]: rho^2, WF and the non-predictive closed form (Eq 5-8);
 //! * [`prediction`]: the MPC's prediction model (Eq 11-16);
 //! * [`mpc`]: Eq 10 / Eq 19 assembled and solved;
@@ -37,6 +38,7 @@ pub mod envelope;
 pub mod estimator;
 pub mod model;
 pub mod mpc;
+pub mod offsets;
 pub mod output;
 pub mod params;
 pub mod prediction;

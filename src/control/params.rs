@@ -158,6 +158,11 @@ pub struct ControllerParams {
     /// While the car slides outward past the linear car's sideslip, the envelope asks for no
     /// more yaw than the car has.
     pub envelope_no_push_while_sliding: bool,
+    /// Learn the gyro's and the lateral accelerometer's offsets while the car runs straight
+    /// (and the gyro's at a standstill), take them off the measurements, and do not act on
+    /// a yaw-rate error an unlearnt offset could make while going straight
+    /// (`control::offsets`, docs/stability.md, "Sensor offsets").
+    pub sensor_offset_learning: bool,
 }
 
 impl Default for ControllerParams {
@@ -195,6 +200,7 @@ impl Default for ControllerParams {
             envelope_moment_share: 1.0,
             envelope_mu_margin: 0.2,
             envelope_no_push_while_sliding: true,
+            sensor_offset_learning: true,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
             coupled_penalty_gain: 0.006,

@@ -24,6 +24,8 @@ fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
         beta_lin_rad: beta_lin,
         reach_radps: f64::INFINITY,
         mu_reach: 1.0,
+        rate_offset_unknown_radps: 0.0,
+        offsets_learning: false,
     }
 }
 
