@@ -177,15 +177,16 @@ fn bench_solve(cr: &mut Criterion) {
     });
     let mut cm = real_coupled();
     assert!(cm.solve_lq());
-    let (h, gv) = cm.lq.to_dense();
+    let lq = cm.lq();
+    let (h, gv) = lq.to_dense();
     let u = h.cholesky().expect("convex").solve(&(-gv));
     for i in 0..u.len() {
-        assert!((cm.lq.u[i / 4][i % 4] - u[i]).abs() < 1e-9 * u.amax());
+        assert!((lq.u[i / 4][i % 4] - u[i]).abs() < 1e-9 * u.amax());
     }
     g.bench_function("coupled", |bch| {
         bch.iter(|| {
             let ok = black_box(&mut cm).solve_lq();
-            black_box((ok, cm.lq.u[0]))
+            black_box(ok)
         })
     });
     g.sample_size(20);

@@ -221,9 +221,9 @@ fn step_steer_with(
             mu: Some(mu),
         };
         let out = c.step(&inputs);
-        if mode == Mode::MpcCoupled && k % 25 == 0 && c.coupled_mpc().lq.n > 0 {
+        if mode == Mode::MpcCoupled && k % 25 == 0 && c.coupled_mpc().lq().n > 0 {
             // The Riccati solve of this real cycle's coupled QP against a dense solve.
-            let lq = &c.coupled_mpc().lq;
+            let lq = c.coupled_mpc().lq();
             let (h, g) = lq.to_dense();
             let x = h.cholesky().expect("convex").solve(&(-g));
             let mut err = 0.0f64;

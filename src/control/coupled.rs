@@ -55,6 +55,35 @@ fn drow_c(drow: &SMatrix<f64, 1, NX>) -> Vector4<f64> {
 }
 
 impl Structure {
+    /// x_(k+1) = A x_k + B u_k: c' = kappa c + u, dr' = d'c + phi dr + b'u (the sums in the
+    /// order of the dense product, which adds only exact zeros besides).
+    fn step(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX> {
+        let (k, d, b) = (self.kappa, &self.d, &self.b);
+        let ax4 = d[0] * x[0] + d[1] * x[1] + d[2] * x[2] + d[3] * x[3] + self.phi * x[4];
+        let bu4 = b[0] * u[0] + b[1] * u[1] + b[2] * u[2] + b[3] * u[3];
+        SVector::<f64, NX>::new(
+            k * x[0] + u[0],
+            k * x[1] + u[1],
+            k * x[2] + u[2],
+            k * x[3] + u[3],
+            ax4 + bu4,
+        )
+    }
+
+    /// A and B as dense matrices.
+    fn dense(&self) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>) {
+        let mut am = SMatrix::<f64, NX, NX>::zeros();
+        let mut bm = SMatrix::<f64, NX, NU>::zeros();
+        for i in 0..4 {
+            am[(i, i)] = self.kappa;
+            am[(4, i)] = self.d[i];
+            bm[(i, i)] = 1.0;
+            bm[(4, i)] = self.b[i];
+        }
+        am[(4, 4)] = self.phi;
+        (am, bm)
+    }
+
     /// A'PA, B'PB, B'PA, A'p, B'p from the blocks of P = [P11, p12; p12', p22] and
     /// p = (p1, p2): outer products instead of 5x5 matrix products.
     fn products(&self, pm: &SMatrix<f64, NX, NX>, pv: &SVector<f64, NX>) -> Products<NX, NU> {
@@ -97,9 +126,12 @@ impl Structure {
 /// The coupled MPC's workspace and its plan from the previous cycle.
 #[derive(Clone, Debug)]
 pub struct CoupledMpc {
-    /// The LQ problem of the last cycle (for verification against a dense solve).
-    pub lq: Lq<NX, NU>,
-    /// The free prediction of the last cycle.
+    /// The LQ problem of the last cycle: its stage costs and solution. The dynamics, the
+    /// same at every stage, are kept once in `structure`, not in the stages' `a` and `b`
+    /// (see [`CoupledMpc::lq`] for the full problem).
+    lq: Lq<NX, NU>,
+    /// The free prediction of the last cycle (the trajectory; its `rho2` and `wf` are not
+    /// filled: the coupled MPC's own are in `rho2`).
     pub prediction: Prediction,
     /// [N] planned command offsets c_k for this cycle's steps (the last plan, shifted).
     plan_c: [Vector4<f64>; MAX_HORIZON],
@@ -161,7 +193,20 @@ impl CoupledMpc {
     /// benchmarks.
     pub fn solve_lq(&mut self) -> bool {
         let st = self.structure;
-        self.lq.solve_with(|_, pm, pv| st.products(pm, pv))
+        self.lq
+            .solve_with(|_, pm, pv| st.products(pm, pv), |_, x, u| st.step(x, u))
+    }
+
+    /// The last cycle's LQ problem in full, every stage's dynamics A, B filled in, and its
+    /// solution (a copy: for verification against a dense solve).
+    pub fn lq(&self) -> Lq<NX, NU> {
+        let mut lq = self.lq.clone();
+        let (am, bm) = self.structure.dense();
+        for st in &mut lq.stages[..lq.n] {
+            st.a = am;
+            st.b = bm;
+        }
+        lq
     }
 
     /// Build and solve this cycle's problem; dF_1, or `None` if it could not be solved.
@@ -202,7 +247,7 @@ impl CoupledMpc {
     /// Every stage's cost and dynamics: WF_k at the predicted forces (the free prediction
     /// plus the plan), Ws on the first move.
     fn fill_stages(&mut self, cy: &CycleData, fr: &Frozen) {
-        let (p, est, kappa, cx) = (cy.params, cy.est, fr.kappa, &fr.cx);
+        let (p, est, kappa) = (cy.params, cy.est, fr.kappa);
         let ws = SMatrix::<f64, 4, 4>::identity() * p.coupled_smoothness_weight;
         let mux = est.mu * p.mu_x_scale;
         let muy = est.mu * p.mu_y_scale;
@@ -218,22 +263,31 @@ impl CoupledMpc {
                 self.rho2[k][i] = rho;
                 wf[i] = penalty_weight(p.coupled_penalty_gain, p.coupled_penalty_exponent, rho);
             }
-            let w = SMatrix::<f64, 4, 4>::from_diagonal(&wf);
+            // With W = diag(wf) and Cx = [kappa I, 0]: Cx' W Cx, W Cx and Cx' W f have
+            // only the diagonal entries below; the rest are exact zeros.
             let e = self.prediction.e[k];
-            let f = self.prediction.f[k];
+            let wf_f = wf.component_mul(&self.prediction.f[k]);
+            let mut cwc = SMatrix::<f64, NX, NX>::zeros();
+            let mut wc = SMatrix::<f64, 4, NX>::zeros();
+            let mut r = fr.r_base;
+            let mut cwf = SVector::<f64, NX>::zeros();
+            for i in 0..4 {
+                cwc[(i, i)] = kappa * wf[i] * kappa;
+                wc[(i, i)] = wf[i] * kappa;
+                r[(i, i)] += wf[i];
+                cwf[i] = kappa * wf_f[i];
+            }
             let st = &mut self.lq.stages[k];
-            st.q = fr.q_base + cx.transpose() * w * cx;
-            st.s = fr.s_base + w * cx;
-            st.r = fr.r_base + w;
-            st.qv = -(fr.gt_we * e) + cx.transpose() * (w * f);
-            st.rv = -(fr.at_we * e) + w * f;
+            st.q = fr.q_base + cwc;
+            st.s = fr.s_base + wc;
+            st.r = r;
+            st.qv = -(fr.gt_we * e) + cwf;
+            st.rv = -(fr.at_we * e) + wf_f;
             if k == 0 {
                 // (dF_1 - dF_0)' Ws (dF_1 - dF_0), dF_0 known.
                 st.r += ws;
                 st.rv -= ws * cy.df0;
             }
-            st.a = fr.am;
-            st.b = fr.bm;
         }
     }
 
@@ -261,15 +315,11 @@ struct Frozen {
     /// [N/(rad/s)] dFy_i/dr per wheel (Eq 14).
     sens: [f64; 4],
     phi: f64,
-    /// Selector of c: c = Cx x + u.
-    cx: SMatrix<f64, 4, NX>,
     at_we: SMatrix<f64, 4, 3>,
     gt_we: SMatrix<f64, NX, 3>,
     r_base: SMatrix<f64, 4, 4>,
     q_base: SMatrix<f64, NX, NX>,
     s_base: SMatrix<f64, 4, NX>,
-    am: SMatrix<f64, NX, NX>,
-    bm: SMatrix<f64, NX, NU>,
     drow: SMatrix<f64, 1, NX>,
     brow: Vector4<f64>,
 }
@@ -315,34 +365,18 @@ impl Frozen {
         let at_we = af.transpose() * we;
         let gt_we = gm.transpose() * we;
 
-        // Dynamics (the same every stage).
-        let mut am = SMatrix::<f64, NX, NX>::zeros();
-        let mut bm = SMatrix::<f64, NX, NU>::zeros();
-        for i in 0..4 {
-            am[(i, i)] = kappa;
-            bm[(i, i)] = 1.0;
-        }
+        // Dynamics (the same every stage): the rows of A and B that are not selectors.
         let drow = agz.transpose() * cx * (kappa * beta);
-        for j in 0..NX {
-            am[(4, j)] = drow[j];
-        }
-        am[(4, 4)] += phi;
         let brow = agz * (kappa * beta);
-        for i in 0..4 {
-            bm[(4, i)] = brow[i];
-        }
         Frozen {
             kappa,
             sens,
             phi,
-            cx,
             r_base: at_we * af + wdf,
             q_base: gt_we * gm,
             s_base: at_we * gm,
             at_we,
             gt_we,
-            am,
-            bm,
             drow,
             brow,
         }

@@ -95,6 +95,12 @@ impl Geometry {
     /// printed typo fixed: the fourth term multiplies Fy_FR (the paper prints Fy_FL again).
     pub fn yaw_moment(&self, delta_rad: f64, fx: &[f64; 4], fy: &[f64; 4]) -> f64 {
         let (s, c) = delta_rad.sin_cos();
+        self.yaw_moment_sc(s, c, fx, fy)
+    }
+
+    /// [`Geometry::yaw_moment`] with sin and cos of the road-wheel angle given (a caller
+    /// that holds the angle over a horizon computes them once).
+    pub fn yaw_moment_sc(&self, s: f64, c: f64, fx: &[f64; 4], fy: &[f64; 4]) -> f64 {
         let (a, lf, lr) = (self.half_track_m, self.lf_m, self.lr_m);
         (-a * c + lf * s) * fx[0]
             + (a * s + lf * c) * fy[0]
@@ -161,9 +167,14 @@ impl Geometry {
     /// vector compared with F*_CG in Eq 2).
     pub fn cg_forces(&self, delta_rad: f64, fx: &[f64; 4], fy: &[f64; 4]) -> Vector3<f64> {
         let (s, c) = delta_rad.sin_cos();
+        self.cg_forces_sc(s, c, fx, fy)
+    }
+
+    /// [`Geometry::cg_forces`] with sin and cos of the road-wheel angle given.
+    pub fn cg_forces_sc(&self, s: f64, c: f64, fx: &[f64; 4], fy: &[f64; 4]) -> Vector3<f64> {
         let x = c * (fx[0] + fx[1]) - s * (fy[0] + fy[1]) + fx[2] + fx[3];
         let y = s * (fx[0] + fx[1]) + c * (fy[0] + fy[1]) + fy[2] + fy[3];
-        Vector3::new(x, y, self.yaw_moment(delta_rad, fx, fy))
+        Vector3::new(x, y, self.yaw_moment_sc(s, c, fx, fy))
     }
 }
 

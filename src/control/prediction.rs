@@ -88,11 +88,14 @@ pub fn predict(
     out: &mut Prediction,
 ) {
     predict_lagged(g, p, est, t, &est.fx_n, 1.0, out);
+    penalise(p, est, out);
 }
 
 /// As [`predict`], but the longitudinal forces approach `fx_command` [N] (the torque
 /// command over Reff) with a first-order motor lag: Fx_k = Fx_cmd + (Fx_est - Fx_cmd)
-/// lag^(k-1), `lag` = exp(-Ts / tau) (1 holds the estimate, as the paper does).
+/// lag^(k-1), `lag` = exp(-Ts / tau) (1 holds the estimate, as the paper does). Fills the
+/// trajectory only (E_k, F_k, Fy_k, r_k): `rho2` and `wf` are left as they were, since the
+/// coupled MPC weighs its own predicted forces (see [`penalise`] for the paper's).
 pub fn predict_lagged(
     g: &Geometry,
     p: &ControllerParams,
@@ -104,25 +107,19 @@ pub fn predict_lagged(
 ) {
     let n = p.horizon.min(MAX_HORIZON);
     out.n = n;
-    let delta = est.delta_rad;
+    // The steering is held over the horizon: its sine and cosine once.
+    let (sd, cd) = est.delta_rad.sin_cos();
     let (u, v) = (est.u_mps, est.v_mps);
-    let mux = est.mu * p.mu_x_scale;
-    let muy = est.mu * p.mu_y_scale;
     let mut fx = est.fx_n;
     let mut fy = est.fy_n;
     let mut r = est.yaw_rate_radps;
     for k in 0..n {
-        let cg = g.cg_forces(delta, &fx, &fy);
+        let cg = g.cg_forces_sc(sd, cd, &fx, &fy);
         out.fy[k] = Vector4::from(fy);
         let gz_ref = p.yaw_gain * (t.yaw_rate_ref - r);
         out.e[k] = Vector3::new(t.fx - cg.x, t.fy - cg.y, gz_ref - cg.z);
         out.f[k] = Vector4::from(fx);
         out.r[k] = r;
-        for i in 0..4 {
-            let rho = rho2(fx[i], fy[i], est.fz_n[i], mux, muy);
-            out.rho2[k][i] = rho;
-            out.wf[k][i] = penalty_weight(p.penalty_gain, p.penalty_exponent, rho);
-        }
         let rdot = cg.z / g.yaw_inertia_kgm2;
         let sens = lateral_force_sensitivity(g, u, v, r);
         for i in 0..4 {
@@ -131,6 +128,20 @@ pub fn predict_lagged(
         r += p.sample_time_s * rdot;
         for i in 0..4 {
             fx[i] = fx_command[i] + (fx[i] - fx_command[i]) * lag;
+        }
+    }
+}
+
+/// rho^2_k (Eq 6) and WF_k (Eq 7) of every step from the predicted forces, with the paper's
+/// penalty (`penalty_gain`, `penalty_exponent`).
+fn penalise(p: &ControllerParams, est: &Estimate, out: &mut Prediction) {
+    let mux = est.mu * p.mu_x_scale;
+    let muy = est.mu * p.mu_y_scale;
+    for k in 0..out.n {
+        for i in 0..4 {
+            let rho = rho2(out.f[k][i], out.fy[k][i], est.fz_n[i], mux, muy);
+            out.rho2[k][i] = rho;
+            out.wf[k][i] = penalty_weight(p.penalty_gain, p.penalty_exponent, rho);
         }
     }
 }

@@ -119,13 +119,16 @@ pub fn dense_products<const NX: usize, const NU: usize>(
 impl<const NX: usize, const NU: usize> Lq<NX, NU> {
     /// Backward recursion and forward pass; `false` when some Quu is not positive definite.
     pub fn solve(&mut self) -> bool {
-        self.solve_with(dense_products)
+        let stages = self.stages;
+        self.solve_with(dense_products, |k, x, u| stages[k].a * x + stages[k].b * u)
     }
 
-    /// As [`Lq::solve`], with the caller's `products` (for structured A and B).
-    pub fn solve_with<F>(&mut self, products: F) -> bool
+    /// As [`Lq::solve`], with the caller's `products` and `step` (x_(k+1) of stage k from
+    /// x_k, u_k), for structured A and B: the stages' `a` and `b` are then not read.
+    pub fn solve_with<F, S>(&mut self, products: F, step: S) -> bool
     where
         F: Fn(&Stage<NX, NU>, &SMatrix<f64, NX, NX>, &SVector<f64, NX>) -> Products<NX, NU>,
+        S: Fn(usize, &SVector<f64, NX>, &SVector<f64, NU>) -> SVector<f64, NX>,
     {
         let n = self.n;
         if n == 0 || n > MAX_HORIZON {
@@ -163,7 +166,7 @@ impl<const NX: usize, const NU: usize> Lq<NX, NU> {
             let u = self.gain[k] * x + self.ff[k];
             self.x[k] = x;
             self.u[k] = u;
-            x = self.stages[k].a * x + self.stages[k].b * u;
+            x = step(k, &x, &u);
         }
         self.u[..n].iter().all(|v| v.iter().all(|e| e.is_finite()))
     }
