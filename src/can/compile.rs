@@ -158,13 +158,7 @@ impl Network {
     }
 }
 
-/// The syntax tree of DBC text; `file` names it in the error.
-pub(crate) fn syntax(text: &str, file: &str) -> Result<Dbc, DbcError> {
-    Dbc::try_from(text).map_err(|e| DbcError::Parse {
-        file: file.to_string(),
-        detail: e.to_string(),
-    })
-}
+pub(crate) use super::syntax::syntax;
 
 /// Compile a parsed DBC; `file` names it in errors. With `lenient`, messages that cannot be
 /// compiled are skipped (see the module documentation) and listed in the warnings.

@@ -31,6 +31,7 @@ pub mod map_messages;
 pub mod qualifier;
 pub mod signal;
 pub mod status;
+mod syntax;
 pub mod units;
 
 #[cfg(test)]
