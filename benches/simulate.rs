@@ -2,7 +2,8 @@
 //! the whole loop (plant at 1 kHz, sensor frames, the gateway core every 5 ms, torque frames),
 //! with each controller; the plant alone, today's stepping (`support/stepping_v0.rs`, frozen)
 //! side by side with the current one; and `tvgw simulate` as a whole process, with and
-//! without `--trace`. Runs the cases interleaved, several rounds, and prints the median of
+//! without `--trace`, beside the same process of an earlier build when `TVGW_BENCH_BEFORE`
+//! names its binary (say, one built from main before a change). Runs the cases interleaved, several rounds, and prints the median of
 //! each and their ratios (shared machines are noisy; compare within one run). Wall-clock and
 //! CPU time are both reported: on a loaded machine the CPU time is the figure of the code, the
 //! wall time that of the machine. `cargo bench --bench simulate`.
@@ -131,10 +132,11 @@ fn children_cpu_s() -> f64 {
     tv(ru.ru_utime) + tv(ru.ru_stime)
 }
 
-/// One `tvgw simulate --scenario dlc` as a process (with `extra` arguments); its CPU time is
-/// read from the children's usage, so the case reports it instead of the thread's.
-fn process(args: &[&str]) {
-    let status = Command::new(env!("CARGO_BIN_EXE_tvgw"))
+/// One `tvgw simulate --scenario dlc` as a process of the binary `bin` (with `extra`
+/// arguments); its CPU time is read from the children's usage, so the case reports it
+/// instead of the thread's.
+fn process(bin: &str, args: &[&str]) {
+    let status = Command::new(bin)
         .args(["simulate", "--scenario", "dlc"])
         .args(args)
         .stdout(std::process::Stdio::null())
@@ -180,15 +182,27 @@ fn main() {
             Box::new(move || dlc_loop(cfg, net, map, mode)),
         ));
     }
-    for args in [&[][..], &with_trace[..]] {
-        cases.push((
-            format!("process: simulate dlc {}", args.first().unwrap_or(&"")),
-            true,
-            Box::new(move || {
-                process(args);
-                dlc_s
-            }),
-        ));
+    // The earlier build's process cases, when given, come last (indices 10, 11).
+    let before = std::env::var("TVGW_BENCH_BEFORE")
+        .ok()
+        .filter(|b| !b.is_empty());
+    let mut bins = vec![("", env!("CARGO_BIN_EXE_tvgw").to_string())];
+    bins.extend(before.map(|b| (", before", b)));
+    for (label, bin) in bins {
+        for args in [&[][..], &with_trace[..]] {
+            let bin = bin.clone();
+            cases.push((
+                format!(
+                    "process{label}: simulate dlc {}",
+                    args.first().unwrap_or(&"")
+                ),
+                true,
+                Box::new(move || {
+                    process(&bin, args);
+                    dlc_s
+                }),
+            ));
+        }
     }
     // `cargo bench` passes --bench; `cargo test --all-targets` does not: then one round, as a
     // smoke test that the bench still runs.
@@ -265,4 +279,13 @@ fn main() {
         med_wall[8] / med_wall[7],
         med_wall[9] / med_wall[8],
     );
+    if med_cpu.len() == 12 {
+        println!(
+            "  process, before / now: cpu {:.2}x without --trace, {:.2}x with (wall {:.2}x, {:.2}x)",
+            med_cpu[10] / med_cpu[8],
+            med_cpu[11] / med_cpu[9],
+            med_wall[10] / med_wall[8],
+            med_wall[11] / med_wall[9],
+        );
+    }
 }

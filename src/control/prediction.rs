@@ -95,7 +95,7 @@ pub fn predict(
 /// command over Reff) with a first-order motor lag: Fx_k = Fx_cmd + (Fx_est - Fx_cmd)
 /// lag^(k-1), `lag` = exp(-Ts / tau) (1 holds the estimate, as the paper does). Fills the
 /// trajectory only (E_k, F_k, Fy_k, r_k): `rho2` and `wf` are left as they were, since the
-/// coupled MPC weighs its own predicted forces (see [`penalise`] for the paper's).
+/// coupled MPC weighs its own predicted forces ([`predict`] adds the paper's penalty).
 pub fn predict_lagged(
     g: &Geometry,
     p: &ControllerParams,
