@@ -24,7 +24,14 @@
 //! `TVGW_BENCH_TRIGGER_CPU_LATENCY_US` the daemon's `[gateway] cpu_latency_us` (a PM QoS
 //! request that idle CPUs wake within that many microseconds; default unset: none),
 //! `TVGW_BENCH_TRIGGER_LATENCY_ONLY=1` part 2 alone.
+//!
+//! Each round of part 2 first measures the host's own floor with the same settings
+//! (`support/host_floor.rs`: a timer's wake-up, as cyclictest; the receive path alone, a
+//! frame through the loopback bus and the daemon's receive queue to a waiting thread), so
+//! that the daemon's tail is read against what the machine itself allows in that sitting.
 
+#[path = "support/host_floor.rs"]
+mod host_floor;
 mod support;
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -268,7 +275,23 @@ fn latency_figures(cfg: &Config, net: &Network, map: &SignalMap, full: bool) {
     };
     let mut p99 = [Vec::new(), Vec::new()];
     let mut p50 = [Vec::new(), Vec::new()];
+    let (mut floor_p99, mut data_p99) = (Vec::new(), Vec::new());
+    let rt = env_or("TVGW_BENCH_TRIGGER_RT", 0.0).clamp(0.0, 99.0) as u8;
+    let cpu_latency_us = std::env::var("TVGW_BENCH_TRIGGER_CPU_LATENCY_US")
+        .ok()
+        .map(|us| us.parse().expect("TVGW_BENCH_TRIGGER_CPU_LATENCY_US"));
     for k in 0..rounds {
+        let floor = host_floor::measure(s.min(6.0), rt, cpu_latency_us);
+        println!(
+            "host floor round {k} (load {}): timer wake-up lateness {} (p99.9 {} us); \
+             a frame through the receive path to a waiting thread {} (p99.9 {} us)",
+            load_average(),
+            floor.timer,
+            floor.timer_p999_us,
+            floor.path,
+            floor.path_p999_us
+        );
+        floor_p99.push(floor.path.p99_us as f64);
         for (i, t) in TRIGGERS.into_iter().enumerate() {
             let st = daemon_round(cfg, net, map, t, s);
             println!(
@@ -284,6 +307,9 @@ fn latency_figures(cfg: &Config, net: &Network, map: &SignalMap, full: bool) {
                 st.missed,
                 st.compute
             );
+            if t == TriggerMode::Data {
+                data_p99.push(st.input_to_tx_data.p99_us as f64);
+            }
             p50[i].push(st.input_to_tx.p50_us as f64);
             p99[i].push(st.input_to_tx.p99_us as f64);
         }
@@ -298,6 +324,16 @@ fn latency_figures(cfg: &Config, net: &Network, map: &SignalMap, full: bool) {
         mean(&p99[0]),
         mean(&p99[1]),
         mean(&p99[1]) / mean(&p99[0]).max(1.0)
+    );
+    println!(
+        "against the host's floor, mean over the rounds: data-triggered cycles' p99 {:.0} us, \
+         the receive path alone p99 {:.0} us (ratio {:.2}); rounds with the data-triggered \
+         p99 at most 200 us: {} of {rounds}, with the floor's: {} of {rounds}",
+        mean(&data_p99),
+        mean(&floor_p99),
+        mean(&data_p99) / mean(&floor_p99).max(1.0),
+        data_p99.iter().filter(|&&v| v <= 200.0).count(),
+        floor_p99.iter().filter(|&&v| v <= 200.0).count()
     );
 }
 
