@@ -32,7 +32,7 @@ enum Command {
     /// The ranking keys, in order: runs unstable where the passive car or a Table 4
     /// controller is stable; runs with peak |beta| more than 0.5 deg above the passive car's;
     /// runs that fail a criterion; the ISO 3888-2 limits; the RMS yaw-rate error. The whole
-    /// grid takes about 12 minutes of CPU (docs/tuning.md).
+    /// grid takes about 10 minutes of CPU, 5 of wall time on two cores (docs/tuning.md).
     Sweep(cli::sweep::Args),
     /// The catalogue of standard handling tests for each controller, nominal and mismatched.
     ///
