@@ -88,6 +88,7 @@ fn restore(comments: &mut [Comment], texts: Vec<&str>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     /// The DBC files of the repository (compiled in: the core does no I/O).
     const FILES: [(&str, &str); 16] = [
@@ -188,5 +189,24 @@ mod tests {
             syntax(text, "t.dbc").unwrap(),
             whole(text, "t.dbc").unwrap()
         );
+    }
+
+    proptest! {
+        /// Whatever a one-line comment holds (any character but a quote, a backslash or a
+        /// line break: those texts are parsed whole), setting it aside gives the whole
+        /// text's tree, or the whole text's error: the shortcut is never more lenient.
+        #[test]
+        fn any_comment_text_gives_the_whole_texts_tree(
+            m in "[^\"\\\\\n]{0,24}",
+            sig in "[^\"\\\\\n]{0,24}",
+        ) {
+            let text = format!(
+                "VERSION \"\"\n\nBU_: A\nBO_ 1 M: 8 A\n SG_ S : 0|8@1+ (1,0) [0|255] \"\" A\n\n\
+                 CM_ BO_ 1 \"{m}\";\nCM_ SG_ 1 S \"{sig}\";\n"
+            );
+            let a = syntax(&text, "t.dbc").map_err(|e| e.to_string());
+            let b = whole(&text, "t.dbc").map_err(|e| e.to_string());
+            prop_assert_eq!(a, b);
+        }
     }
 }
