@@ -165,3 +165,46 @@ fn bad_inputs_name_what_is_wrong() {
     ]);
     assert!(!ok && err.contains("nonexistent.toml"), "{err}");
 }
+
+/// The README's main job, exactly as written there: the passive car against every controller.
+#[test]
+fn the_readme_main_job_compares_the_passive_car_with_every_controller() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let command = readme
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("cargo run --release -- "))
+        .expect("the README gives the main job as `cargo run --release -- ...`");
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("dlc.svg");
+    let args: Vec<String> = command
+        .split_whitespace()
+        .map(|a| {
+            if a == "dlc.svg" {
+                plot.to_str().unwrap().to_string()
+            } else {
+                a.to_string()
+            }
+        })
+        .collect();
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, out, err) = tvgw(&args);
+    assert!(ok, "{err}");
+    let peak_beta = |mode: &str| -> f64 {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(&format!("dlc {mode}: ")))
+            .unwrap_or_else(|| panic!("no line for {mode}: {out}"));
+        let rest = line.split("peak |beta| ").nth(1).unwrap();
+        rest.split(' ').next().unwrap().parse().unwrap()
+    };
+    assert_eq!(out.lines().count(), 4, "{out}");
+    // What the README says of it: the passive car spins, the default holds its sideslip.
+    assert!(peak_beta("off") > 30.0, "{out}");
+    assert!(peak_beta("mpc-coupled") < 3.0, "{out}");
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.contains("Body sideslip angle"),
+        "not the figure"
+    );
+}
