@@ -40,12 +40,12 @@ enum Command {
     /// fishhook and J-turn, ISO 3888-2 (limit by bisection and a stability scan), ISO 4138,
     /// ISO 7401 step and frequency response, a friction drop, split-mu acceleration and ISO 9816
     /// throttle lift, for the passive car (always: the baseline of the comparative criteria)
-    /// and each controller, on the nominal vehicle and the eight mismatched ones.
+    /// and each controller, on the nominal vehicle and the ten mismatched ones.
     ///
     /// Prints a Markdown table per vehicle set: one row per criterion, each cell `pass n/N
     /// (worst value)`, then the targets across the catalogue and one row per mismatched
     /// vehicle. About 4 s of CPU per controller and vehicle in a release build: the default
-    /// (4 controllers, 9 vehicles) takes 2-3 minutes on two cores; `--test`, `--mismatch` and
+    /// (4 controllers, 11 vehicles) takes about 3 minutes of CPU; `--test`, `--mismatch` and
     /// `--controller` run a subset. The procedures, criteria and results:
     /// docs/standard-tests.md.
     Suite(cli::suite::Args),
@@ -53,6 +53,9 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, Command::Run(_) | Command::SimEcu(_)) {
+        exit_quietly_on_a_closed_pipe();
+    }
     let result = match cli.command {
         Command::Run(a) => cli::run::run(a),
         Command::SimEcu(a) => cli::sim_ecu::run(*a),
@@ -69,5 +72,17 @@ fn main() -> std::process::ExitCode {
             eprintln!("tvgw: error: {e:#}");
             std::process::ExitCode::from(2)
         }
+    }
+}
+
+/// The offline commands write to stdout for a pipe (`tvgw decode LOG | head`): when the reader
+/// goes, end as the shell's tools do, by SIGPIPE, instead of a panic in `println!` (Rust's
+/// runtime ignores SIGPIPE). Not for the daemon and the simulated ECU: they print only their
+/// summary at exit, and no signal but the ones they handle may end a control loop.
+fn exit_quietly_on_a_closed_pipe() {
+    // SAFETY: called once at start-up, before any thread is spawned; SIG_DFL is a valid
+    // disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

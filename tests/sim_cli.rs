@@ -208,3 +208,33 @@ fn the_readme_main_job_compares_the_passive_car_with_every_controller() {
         "not the figure"
     );
 }
+
+/// `tvgw simulate ... | head -1`: the reader goes after one line, and tvgw ends as the
+/// shell's tools do, without a panic on stderr.
+#[test]
+fn a_reader_that_goes_early_ends_it_without_a_panic() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tvgw"))
+        .args([
+            "simulate",
+            "--scenario",
+            "step-steer",
+            "--duration-s",
+            "1",
+            "--compare",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    // The pipe's read end is closed here, with three lines still to write.
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(first.starts_with("step-steer off: "), "{first}");
+    assert!(!err.contains("panicked"), "{err}");
+}
