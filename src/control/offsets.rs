@@ -37,6 +37,7 @@
 //! Allocation-free, O(1), deterministic.
 
 use super::model::Geometry;
+use super::reference::steady_state_yaw_rate;
 use super::Inputs;
 
 /// [rad/s] the largest yaw-rate offset learnt (1.5x a healthy gyro's 1 deg/s).
@@ -216,7 +217,7 @@ impl SensorOffsets {
         let r_wheels = 0.5 * rim * ((w[1] + w[3]) - (w[0] + w[2])) / track;
         let delta = inputs.steer_wheel_rad / g.steering_ratio;
         // Eq 18's r* without its friction bound: the yaw rate the steering asks for.
-        let r_steer = delta * u / (g.wheelbase_m + g.understeer_rad_per_mps2 * u * u);
+        let r_steer = steady_state_yaw_rate(delta, u, g.wheelbase_m, g.understeer_rad_per_mps2);
         let t = &inputs.motor_torque_nm;
         let torque = 0.5 * ((t[0] + t[2]) - (t[1] + t[3]));
         let (r, ay) = (inputs.yaw_rate_radps, inputs.ay_mps2);

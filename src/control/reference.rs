@@ -22,16 +22,28 @@ pub fn desired_yaw_rate(
     understeer_rad_per_mps2: f64,
     mu: f64,
 ) -> f64 {
+    let r_star = steady_state_yaw_rate(delta_rad, u_mps, wheelbase_m, understeer_rad_per_mps2);
+    let bound = mu * G / u_mps.abs().max(BOUND_MIN_SPEED_MPS);
+    r_star.clamp(-bound, bound)
+}
+
+/// [rad/s] Eq 18's r* before its friction bound: the linear car's steady-state yaw rate
+/// delta_f u / (L + K u^2) for the road-wheel angle `delta_rad`, arguments as
+/// [`desired_yaw_rate`]. A strongly oversteering K (< 0) has a critical speed where the
+/// denominator crosses 0; beyond it the bicycle model has no steady state, and r* is
+/// infinite (with the sign of delta) instead of a division by ~0.
+pub fn steady_state_yaw_rate(
+    delta_rad: f64,
+    u_mps: f64,
+    wheelbase_m: f64,
+    understeer_rad_per_mps2: f64,
+) -> f64 {
     let denom = wheelbase_m + understeer_rad_per_mps2 * u_mps * u_mps;
-    // A strongly oversteering K (< 0) has a critical speed where denom crosses 0; beyond it
-    // the bicycle model has no steady state: hold the bound instead of dividing by ~0.
-    let r_star = if denom > 0.1 * wheelbase_m {
+    if denom > 0.1 * wheelbase_m {
         delta_rad * u_mps / denom
     } else {
         delta_rad.signum() * f64::INFINITY
-    };
-    let bound = mu * G / u_mps.abs().max(BOUND_MIN_SPEED_MPS);
-    r_star.clamp(-bound, bound)
+    }
 }
 
 /// [Nm] yaw moment demand Gz* of Eq 17 with the corrected sign: P (r_d - r), CCW +.
