@@ -393,6 +393,8 @@ impl Controller {
                 0.0
             },
             offsets_learning: self.offsets.learning() != Learning::Held,
+            offsets_straight: self.offsets.learning() == Learning::Straight,
+            offset_change_radps: self.offsets.rate_offset_change_radps(est.u_mps),
         }
     }
 

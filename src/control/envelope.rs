@@ -36,7 +36,9 @@
 //! misses because the friction reads high is integrated whole; in a steady state the
 //! estimate takes over, so that what is left of a bias cannot build up a sideslip. Until the
 //! IMU's offsets are learnt going straight (`control::offsets`), the rate they may still
-//! make widens that gate and speeds the pull (outward only, in a turn).
+//! make widens that gate and speeds the pull (outward only, in a turn). When they are
+//! learnt, what of them the envelope had learnt itself is handed over (not taken off
+//! twice), and what they drifted the integral by is pulled out while the car runs straight.
 //!
 //! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
@@ -80,6 +82,13 @@ const STEADY_AY_MPS2: f64 = 0.2;
 const STEADY_DELTA_RAD: f64 = 0.00087;
 /// See [`STEADY_R_RADPS`].
 const STEADY_BETA_RAD: f64 = 0.00175;
+/// [s] time constant of the pull towards the estimator's sideslip while `control::offsets`
+/// finds the car running straight and takes an offset off. 0.1-0.3 s all fix the ISO 7401
+/// step with the mismatch set's opposite IMU biases (0.5 s left it a t90 of 1.0 s); the
+/// suite's figures near a limit move with it (the yaw-rate-offset car's frequency-response
+/// resonance 1.00 at 0.1 and 0.15 s, 1.04 at 0.25 s, 1.10 at 0.3 s; the largest sideslip
+/// over the passive car's +1.39 deg at 0.1 s, +1.29 at 0.25 s, as without the pull).
+const HANDOVER_PULL_S: f64 = 0.25;
 /// [m/s2] and the forward speed steady (|du/dt| below this).
 const STEADY_DU_MPS2: f64 = 0.3;
 /// [s] how long the turn must have been steady before its sideslip rate is taken for the
@@ -224,6 +233,13 @@ pub struct Motion {
     /// `control::offsets` learns the IMU's offsets this cycle: the envelope does not learn
     /// the same offset straight ahead as well (it would be taken off twice).
     pub offsets_learning: bool,
+    /// `control::offsets` finds the car running straight this cycle (its four sensors
+    /// agree): the true sideslip rate is zero.
+    pub offsets_straight: bool,
+    /// [rad/s] how much the sideslip-rate offset `control::offsets` takes off the
+    /// measurements (a_y / u - r, at this speed) changed this cycle (zero without
+    /// `sensor_offset_learning`).
+    pub offset_change_radps: f64,
 }
 
 /// [rad] the steady-state sideslip of the linear bicycle model at lateral acceleration
@@ -367,7 +383,18 @@ impl Envelope {
             && m.delta_rad.abs() < STRAIGHT_DELTA_RAD;
         let steady_s = self.steady.update(m, dt);
         let steady = steady_s >= STEADY_HOLD_S;
-        if straight && !m.offsets_learning {
+        // In the cycles `control::offsets` learns the IMU's offsets, the straight-ahead one
+        // is not learnt here as well (it would be taken off twice).
+        let learn_straight = straight && !m.offsets_learning;
+        // What it takes off the measurements, of an offset learnt here already (straight
+        // ahead before it began, or in a steady turn), is handed over: the envelope's offset
+        // is the part the measurements still carry, and without the hand-over it was taken
+        // off a second time (docs/stability.md, "Sensor offsets").
+        let taken = m.offset_change_radps;
+        if taken * self.rate_bias_radps > 0.0 {
+            self.rate_bias_radps -= taken.signum() * taken.abs().min(self.rate_bias_radps.abs());
+        }
+        if learn_straight {
             self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
         } else if steady {
             // In a steady turn too (a long corner has no straight to learn on), bounded by
@@ -393,7 +420,12 @@ impl Envelope {
         // have (docs/stability.md, "Sensor offsets").
         let unknown = m.rate_offset_unknown_radps;
         let unknown_pull = (dt * unknown / (0.5 * p.envelope_beta_margin_rad)).min(1.0);
-        let leak = if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps + unknown {
+        let leak = if m.offsets_straight && taken != 0.0 {
+            // Running straight as `control::offsets` checks it (the true sideslip rate is
+            // zero) while it takes an offset off: what the offset drifted the integral by
+            // before it was learnt goes.
+            washout.max((dt / HANDOVER_PULL_S).min(1.0))
+        } else if self.rate_lp_radps.abs() > p.envelope_bias_rate_radps + unknown {
             0.0
         } else if steady {
             washout.max((dt / STEADY_PULL_S).min(1.0)).max(unknown_pull)

@@ -134,6 +134,9 @@ pub struct SensorOffsets {
     held_s: f64,
     primed: bool,
     last: Learning,
+    /// [rad/s], [m/s2] how much the offsets taken off ([`SensorOffsets::correct`]) changed
+    /// in the last cycle.
+    change: (f64, f64),
 }
 
 impl Default for SensorOffsets {
@@ -151,6 +154,7 @@ impl Default for SensorOffsets {
             held_s: 0.0,
             primed: false,
             last: Learning::Held,
+            change: (0.0, 0.0),
         }
     }
 }
@@ -178,15 +182,32 @@ impl SensorOffsets {
             + self.unknown_lat * MAX_LAT_ACCEL_OFFSET_MPS2 / u_mps.abs().max(STRAIGHT_MIN_SPEED_MPS)
     }
 
+    /// The offsets taken off ([`SensorOffsets::correct`]): yaw rate [rad/s] and lateral
+    /// acceleration [m/s2], each only once it is larger than what the sensor's noise leaves
+    /// in it.
+    fn applied(&self) -> (f64, f64) {
+        let beyond = |x: f64, min: f64| if x.abs() >= min { x } else { 0.0 };
+        (
+            beyond(self.yaw_rate_radps, MIN_YAW_RATE_OFFSET_RADPS),
+            beyond(self.lat_accel_mps2, MIN_LAT_ACCEL_OFFSET_MPS2),
+        )
+    }
+
+    /// [rad/s] how much the sideslip-rate offset taken off (a_y / u - r, at the speed
+    /// `u_mps` [m/s]) changed in the last cycle: what the cycle's learning took off the
+    /// kinematic sideslip rate that earlier cycles read.
+    pub fn rate_offset_change_radps(&self, u_mps: f64) -> f64 {
+        self.change.1 / u_mps.abs().max(STRAIGHT_MIN_SPEED_MPS) - self.change.0
+    }
+
     /// `inputs` with the learnt offsets taken off the yaw rate and the lateral acceleration
     /// (each only once it is larger than what the sensor's noise leaves in it: 0.1 deg/s,
     /// 0.04 m/s2).
     pub fn correct(&self, inputs: &Inputs) -> Inputs {
-        let beyond = |x: f64, min: f64| if x.abs() >= min { x } else { 0.0 };
+        let (r, ay) = self.applied();
         Inputs {
-            yaw_rate_radps: inputs.yaw_rate_radps
-                - beyond(self.yaw_rate_radps, MIN_YAW_RATE_OFFSET_RADPS),
-            ay_mps2: inputs.ay_mps2 - beyond(self.lat_accel_mps2, MIN_LAT_ACCEL_OFFSET_MPS2),
+            yaw_rate_radps: inputs.yaw_rate_radps - r,
+            ay_mps2: inputs.ay_mps2 - ay,
             ..*inputs
         }
     }
@@ -209,6 +230,14 @@ impl SensorOffsets {
     /// One cycle of raw (uncorrected, finite) `inputs` over `dt` [s] for the vehicle `g`:
     /// the window, and the offsets learnt where the conditions of the module doc hold.
     pub fn update(&mut self, g: &Geometry, inputs: &Inputs, dt: f64) {
+        let before = self.applied();
+        self.learn(g, inputs, dt);
+        let after = self.applied();
+        self.change = (after.0 - before.0, after.1 - before.1);
+    }
+
+    /// [`SensorOffsets::update`] less the change it records.
+    fn learn(&mut self, g: &Geometry, inputs: &Inputs, dt: f64) {
         let w = &inputs.wheel_speed_radps;
         let rim = g.wheel_radius_m;
         let u = 0.25 * rim * (w[0] + w[1] + w[2] + w[3]);

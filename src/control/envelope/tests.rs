@@ -26,6 +26,8 @@ fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
         mu_reach: 1.0,
         rate_offset_unknown_radps: 0.0,
         offsets_learning: false,
+        offsets_straight: false,
+        offset_change_radps: 0.0,
     }
 }
 
@@ -207,6 +209,69 @@ fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
         "{:?}",
         t.report()
     );
+}
+
+#[test]
+fn the_offset_learnt_before_control_offsets_takes_it_off_is_handed_over() {
+    let p = params();
+    let mut e = Envelope::default();
+    // Straight ahead with a yaw-rate offset of 1 deg/s that `control::offsets` has not yet
+    // learnt (it owns the straight-ahead learning): the envelope's own learning takes most
+    // of it (0.3 s of it, 0.5 s time constant), and the integral drifts meanwhile.
+    let before = Motion {
+        delta_rad: 0.0,
+        ..motion(DEG, 0.0, 0.0, 0.0)
+    };
+    settle(&mut e, &p, &before, 60);
+    let learnt = e.rate_bias_radps;
+    assert!(learnt < -0.4 * DEG, "{learnt}");
+    assert!(e.report().beta_rad < -0.05 * DEG, "{:?}", e.report());
+    // Then `control::offsets` finds the car straight and takes the offset off over 0.5 s:
+    // the measurements read zero at the end, and what the envelope had learnt of the offset
+    // is handed over, not taken off a second time.
+    let learning = Motion {
+        offsets_learning: true,
+        offsets_straight: true,
+        offset_change_radps: -0.01 * DEG,
+        ..before
+    };
+    for k in 1..=100 {
+        let taken = Motion {
+            r_radps: DEG * (1.0 - 0.01 * k as f64),
+            ..learning
+        };
+        e.limit(&p, 0.0, &taken, 0.005);
+    }
+    assert!(e.rate_bias_radps.abs() < 1e-12, "{}", e.rate_bias_radps);
+    assert!(e.report().beta_rate_radps.abs() < 1e-9, "{:?}", e.report());
+    // What the integral drifted by before the offset was learnt is pulled out while the
+    // learning converges (0.25 s pull): within a tenth of what it was after 0.5 s.
+    let drift = e.report().beta_rad;
+    assert!(drift < -0.05 * DEG, "{drift}");
+    let converging = Motion {
+        r_radps: 0.0,
+        offset_change_radps: -1e-6 * DEG,
+        ..learning
+    };
+    settle(&mut e, &p, &converging, 100);
+    assert!(
+        e.report().beta_rad.abs() < 0.15 * drift.abs(),
+        "{:?}",
+        e.report()
+    );
+    let done = Motion {
+        r_radps: 0.0,
+        ..before
+    };
+    settle(&mut e, &p, &done, 20);
+    assert!(e.report().beta_rate_radps.abs() < 1e-9, "{:?}", e.report());
+    // A right turn begins: the envelope reads no slide, so the reference passes.
+    let turn = Motion {
+        delta_rad: -0.02,
+        ..motion(-0.2, -4.0, 0.0, 0.0)
+    };
+    settle(&mut e, &p, &turn, 20);
+    assert_eq!(e.limit(&p, -0.21, &turn, 0.005), -0.21, "{:?}", e.report());
 }
 
 #[test]
