@@ -15,7 +15,7 @@ use super::offsets::{Learning, SensorOffsets};
 use super::output::{MotorLimits, OutputStage, SlipLimit};
 use super::params::ControllerParams;
 use super::prediction::{predict, Prediction, Targets};
-use super::reference::{desired_yaw_rate, yaw_moment_demand};
+use super::reference::{bound_friction, desired_yaw_rate, friction_lead, yaw_moment_demand};
 use super::{Inputs, Mode, Outputs};
 use crate::vehicle::VehicleParams;
 
@@ -311,12 +311,30 @@ impl Controller {
         driver: f64,
     ) -> (Targets, f64, Vector3<f64>, bool) {
         let g = self.geom;
+        // Eq 18's bound with the friction in use, led by what the car shows while its
+        // sideslip keeps to the linear car's: a friction value on the bus below the road's
+        // then does not hold the reference below the steering's (`reference::friction_lead`).
+        // Off by default (`friction_lead`). The lead leans on the friction shown
+        // (`friction_observer`) and on the envelope to hold a slide: without either, Eq 18
+        // takes the friction in use as it is.
+        let p = &self.params;
+        let mu_ref = if p.friction_lead && p.envelope && p.friction_observer {
+            let last = self.envelope.report();
+            let lead = friction_lead(
+                p.envelope_mu_margin,
+                last.beta_rad - last.beta_lin_rad,
+                p.envelope_beta_margin_rad,
+            );
+            bound_friction(est.mu, est.mu_shown, lead)
+        } else {
+            est.mu
+        };
         let r_d = desired_yaw_rate(
             est.delta_rad,
             est.u_mps,
             g.wheelbase_m,
             g.understeer_rad_per_mps2,
-            est.mu,
+            mu_ref,
         );
         // While the gyro's offset is not yet learnt and the driver goes straight, the error
         // an offset could make is not acted on: tracking it would turn the car and hide the
@@ -332,7 +350,7 @@ impl Controller {
         let r_d = if self.mode == Mode::Off {
             r_d
         } else {
-            let motion = self.motion(est, inputs);
+            let motion = self.motion(est, inputs, mu_ref);
             self.envelope.limit(&self.params, r_d, &motion, dt)
         };
         let gz_ref = yaw_moment_demand(self.params.yaw_gain, r_d, est.yaw_rate_radps);
@@ -345,8 +363,9 @@ impl Controller {
         (targets, gz_ref, cg, quiet)
     }
 
-    /// What the stability envelope reads from the sensors and the estimate.
-    fn motion(&self, est: &Estimate, inputs: &Inputs) -> Motion {
+    /// What the stability envelope reads from the sensors and the estimate; `mu_ref` the
+    /// friction of Eq 18's bound this cycle.
+    fn motion(&self, est: &Estimate, inputs: &Inputs, mu_ref: f64) -> Motion {
         let g = self.geom;
         // Past its sideslip margin the car is at its tires' limit: the friction it shows
         // then is the road's, and no margin above it is allowed.
@@ -358,7 +377,10 @@ impl Controller {
         } else {
             self.params.envelope_mu_margin
         };
-        let mu_reach = est.mu.min(est.mu_shown + margin);
+        // At most the friction of Eq 18's bound: the one in use, or the friction shown with
+        // its lead while the car does not slide (a bus value below the road's does not cap it
+        // then).
+        let mu_reach = mu_ref.min(est.mu_shown + margin);
         // The sensors as they are: the estimator's bias also takes up its tire model's error,
         // and the envelope must not lean on that model (biases of a healthy IMU stay inside
         // `envelope_bias_rate_radps`).

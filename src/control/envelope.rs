@@ -215,7 +215,8 @@ pub struct Motion {
     pub beta_lin_rad: f64,
     /// [rad/s] how far from the yaw rate the reference may lie (infinite: no bound).
     pub reach_radps: f64,
-    /// [-] the friction the car has shown plus a margin (at most the one in use).
+    /// [-] the friction the car has shown plus a margin (at most the one of Eq 18's bound,
+    /// `reference::bound_friction`).
     pub mu_reach: f64,
     /// [rad/s] the sideslip-rate offset the IMU may still have, not yet learnt going
     /// straight (`control::offsets`), beyond `envelope_bias_rate_radps` (zero when the

@@ -158,6 +158,13 @@ pub struct ControllerParams {
     /// While the car slides outward past the linear car's sideslip, the envelope asks for no
     /// more yaw than the car has.
     pub envelope_no_push_while_sliding: bool,
+    /// Beyond the paper, off by default: Eq 18's bound takes the friction the car has shown
+    /// plus `envelope_mu_margin` where that is more than the friction in use, while the
+    /// envelope's sideslip keeps to the linear car's, and the envelope's reach is capped by
+    /// that friction (`reference::bound_friction`; docs/stability.md, "Eq 18's friction led
+    /// by what the car shows"). It passes the ISO 7401 step with a bus value that reads low
+    /// and costs tire saturation in the sine with dwell on mu 0.3 with the true value.
+    pub friction_lead: bool,
     /// Learn the gyro's and the lateral accelerometer's offsets while the car runs straight
     /// (and the gyro's at a standstill), take them off the measurements, and do not act on
     /// a yaw-rate error an unlearnt offset could make while going straight
@@ -200,6 +207,7 @@ impl Default for ControllerParams {
             envelope_moment_share: 1.0,
             envelope_mu_margin: 0.2,
             envelope_no_push_while_sliding: true,
+            friction_lead: false,
             sensor_offset_learning: true,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,

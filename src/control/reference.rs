@@ -46,6 +46,35 @@ pub fn steady_state_yaw_rate(
     }
 }
 
+/// [-] the friction Eq 18's bound mu g / u is evaluated with: the friction in use `mu`
+/// (the bus value raised to what the car has shown), or the friction the car has shown,
+/// `mu_shown`, plus `lead` where that is more (beyond the paper).
+///
+/// The paper takes mu as known. A bus value below the road's (0.3 on a dry road) holds the
+/// reference at 0.3 g / u at a turn-in, where the car has shown little yet, and after it at
+/// what the car shows, which follows a_y / u and so lags the yaw rate: the controller takes
+/// yaw out and answers slower than the passive car. While the car's sideslip keeps to the
+/// linear car's, its tires have friction to spare and the bus value is only a prior: the
+/// reference may lead what the car has shown by `lead` ([`friction_lead`]), and the stability
+/// envelope, not Eq 18, holds it once the car slides. A bus value at or above the friction
+/// shown plus the lead is used as it is.
+pub fn bound_friction(mu: f64, mu_shown: f64, lead: f64) -> f64 {
+    mu.max(mu_shown + lead)
+}
+
+/// [-] how far Eq 18's friction may lead the friction the car has shown
+/// ([`bound_friction`]): the whole `margin` while the sideslip is within half the envelope's
+/// sideslip margin `dbeta` [rad] of the linear car's (`excess_rad` [rad], beta - beta_lin,
+/// either way), nothing past the margin (the car is at its tires' limit and the friction it
+/// shows is the road's), linear between, so that the reference does not jump as the car
+/// crosses the margin.
+pub fn friction_lead(margin: f64, excess_rad: f64, dbeta: f64) -> f64 {
+    if dbeta <= 0.0 {
+        return 0.0;
+    }
+    margin * (2.0 * (1.0 - excess_rad.abs() / dbeta)).clamp(0.0, 1.0)
+}
+
 /// [Nm] yaw moment demand Gz* of Eq 17 with the corrected sign: P (r_d - r), CCW +.
 pub fn yaw_moment_demand(gain: f64, yaw_rate_ref_radps: f64, yaw_rate_radps: f64) -> f64 {
     gain * (yaw_rate_ref_radps - yaw_rate_radps)
@@ -91,6 +120,37 @@ mod tests {
         // Oversteering K beyond the critical speed: bounded, finite.
         let r = desired_yaw_rate(0.05, 40.0, 2.855, -2.855 / 1600.0, 0.9);
         assert!((r - 0.9 * G / 40.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_low_bus_friction_does_not_hold_the_reference_below_the_steering() {
+        // The ISO 7401 step at 80 km/h (4 m/s2: 27.9 deg at the steering wheel), the bus
+        // reading 0.3 on a dry road, in the turn-in: the car has shown 0.3 g and its sideslip
+        // is the linear car's. The old bound (the friction in use, 0.3) held r_d at
+        // 0.3 g / u = 7.6 deg/s against the steering's 12.3.
+        let p = VehicleParams::default();
+        let k = p.understeer_gradient_rad_per_mps2();
+        let (u, delta) = (80.0 / 3.6, 27.9f64.to_radians() / 17.0);
+        let r_star = steady_state_yaw_rate(delta, u, 2.855, k);
+        let (mu_in_use, mu_shown) = (0.3, 0.3);
+        let old = desired_yaw_rate(delta, u, 2.855, k, mu_in_use);
+        assert!(old < 0.75 * r_star, "{old} {r_star}");
+        let lead = friction_lead(0.2, 0.1f64.to_radians(), 1f64.to_radians());
+        assert_eq!(lead, 0.2);
+        let mu = bound_friction(mu_in_use, mu_shown, lead);
+        let r_d = desired_yaw_rate(delta, u, 2.855, k, mu);
+        assert!((r_d - r_star).abs() < 1e-12, "{r_d} {r_star}");
+        // Past the sideslip margin the lead is gone: the friction in use, as before.
+        assert_eq!(
+            friction_lead(0.2, -1.2f64.to_radians(), 1f64.to_radians()),
+            0.0
+        );
+        assert_eq!(bound_friction(mu_in_use, mu_shown, 0.0), mu_in_use);
+        // Between half the margin and the margin it goes linearly: no jump in r_d.
+        let half = friction_lead(0.2, 0.75f64.to_radians(), 1f64.to_radians());
+        assert!((half - 0.1).abs() < 1e-12, "{half}");
+        // A bus value above the friction shown plus the lead is used as it is.
+        assert_eq!(bound_friction(0.9, 0.3, 0.2), 0.9);
     }
 
     #[test]
