@@ -415,8 +415,15 @@ impl Controller {
                 0.0
             },
             offsets_learning: self.offsets.learning() != Learning::Held,
-            offsets_straight: self.offsets.learning() == Learning::Straight,
-            offset_change_radps: self.offsets.rate_offset_change_radps(est.u_mps),
+            // The hand-over (off by default, `offset_handover`): with it off the envelope
+            // is told of no change and keeps its own offset as it learnt it.
+            offsets_straight: self.params.offset_handover
+                && self.offsets.learning() == Learning::Straight,
+            offset_change_radps: if self.params.offset_handover {
+                self.offsets.rate_offset_change_radps(est.u_mps)
+            } else {
+                0.0
+            },
         }
     }
 

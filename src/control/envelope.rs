@@ -36,9 +36,10 @@
 //! misses because the friction reads high is integrated whole; in a steady state the
 //! estimate takes over, so that what is left of a bias cannot build up a sideslip. Until the
 //! IMU's offsets are learnt going straight (`control::offsets`), the rate they may still
-//! make widens that gate and speeds the pull (outward only, in a turn). When they are
-//! learnt, what of them the envelope had learnt itself is handed over (not taken off
-//! twice), and what they drifted the integral by is pulled out while the car runs straight.
+//! make widens that gate and speeds the pull (outward only, in a turn). With
+//! `offset_handover` (off by default), when they are learnt, what of them the envelope had
+//! learnt itself is handed over (not taken off twice), and what they drifted the integral
+//! by is pulled out while the car runs straight.
 //!
 //! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
@@ -239,7 +240,7 @@ pub struct Motion {
     pub offsets_straight: bool,
     /// [rad/s] how much the sideslip-rate offset `control::offsets` takes off the
     /// measurements (a_y / u - r, at this speed) changed this cycle (zero without
-    /// `sensor_offset_learning`).
+    /// `sensor_offset_learning` or `offset_handover`).
     pub offset_change_radps: f64,
 }
 

@@ -165,6 +165,13 @@ pub struct ControllerParams {
     /// by what the car shows"). It passes the ISO 7401 step with a bus value that reads low
     /// and costs tire saturation in the sine with dwell on mu 0.3 with the true value.
     pub friction_lead: bool,
+    /// Beyond the paper, off by default: when `control::offsets` takes an IMU offset off the
+    /// measurements, what of it the envelope had learnt itself is handed over (not taken off
+    /// twice) and the drift it made of the kinematic sideslip is pulled out while the car runs
+    /// straight (docs/stability.md, "Sensor offsets", "Handed over"). It passes the ISO 7401
+    /// step with the IMU's biases of opposite sense and costs one run unstable where a Table 4
+    /// controller is stable.
+    pub offset_handover: bool,
     /// Learn the gyro's and the lateral accelerometer's offsets while the car runs straight
     /// (and the gyro's at a standstill), take them off the measurements, and do not act on
     /// a yaw-rate error an unlearnt offset could make while going straight
@@ -208,6 +215,7 @@ impl Default for ControllerParams {
             envelope_mu_margin: 0.2,
             envelope_no_push_while_sliding: true,
             friction_lead: false,
+            offset_handover: false,
             sensor_offset_learning: true,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,

@@ -1,0 +1,88 @@
+//! The ISO 7401 step on the two mismatched vehicles where the default answers slower than
+//! the passive car (docs/standard-tests.md, "Where it is weak"), and the two switches, off by
+//! default, that fix it there (docs/stability.md): `offset_handover` with the IMU's biases of
+//! opposite sense, `friction_lead` with 0.3 on the bus over a dry road. Each is off by default
+//! because the whole suite finds one more run unstable where a Table 4 controller is stable;
+//! these tests hold what each one is for: with it on the step passes, with it off it does not.
+
+use tvgw::can::map::SignalMap;
+use tvgw::can::Network;
+use tvgw::config::Config;
+use tvgw::control::Mode;
+use tvgw::sim::mismatch;
+use tvgw::sim::standard::suite::Entrant;
+use tvgw::sim::standard::{run_test, sine_dwell, Context, Run, Test};
+
+/// The ISO 7401 steps (both ways) of the default controller on the mismatched vehicle
+/// `vehicle`, once as configured and once with `switch` applied, each judged against the
+/// passive car's steps on that vehicle (A from its slowly increasing steer, as the suite).
+fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>) {
+    let base = Config::embedded();
+    let net = Network::embedded();
+    let map = SignalMap::embedded(&net).unwrap();
+    let m = mismatch::documented()
+        .into_iter()
+        .find(|m| m.name == vehicle)
+        .unwrap();
+    let passive_bench = m.bench(&base, &net, &map, Mode::Off);
+    let a_deg = sine_dwell::a_of(&sine_dwell::slowly_increasing_steer(&passive_bench).unwrap());
+    let ctx = Context {
+        a_deg,
+        baseline: None,
+    };
+    let passive = run_test(&passive_bench, &ctx, Test::StepSteer).unwrap();
+    let ctx = Context {
+        a_deg,
+        baseline: Some(&passive),
+    };
+    let default = Entrant::of(Mode::MpcCoupled, &base).config(&base);
+    let mut switched = default.clone();
+    switch(&mut switched);
+    let [off, on] = [default, switched].map(|config| {
+        let bench = m.bench(&config, &net, &map, Mode::MpcCoupled);
+        let runs: Vec<Run> = run_test(&bench, &ctx, Test::StepSteer)
+            .unwrap()
+            .into_iter()
+            .filter(|r| r.group.starts_with("ISO"))
+            .collect();
+        assert_eq!(runs.len(), 2, "{vehicle}: both ways");
+        runs
+    });
+    (off, on)
+}
+
+/// Each run's failed criteria, named.
+fn failures(runs: &[Run]) -> Vec<String> {
+    runs.iter()
+        .flat_map(|r| {
+            r.criteria
+                .iter()
+                .filter(|c| !c.passed())
+                .map(move |c| format!("{}: {} = {:.3} {}", r.key, c.name, c.value, c.unit))
+        })
+        .collect()
+}
+
+#[test]
+fn offset_handover_passes_the_step_with_opposite_imu_biases() {
+    // Measured: off, t90 0.695 s to the left and 26.4 % overshoot to the right; on,
+    // 0.225 / 0.220 s and 2.3 / 1.7 %.
+    let (off, on) = iso_steps("IMU bias opposite", |c| c.controller.offset_handover = true);
+    assert!(
+        !failures(&off).is_empty(),
+        "the default now passes: update the docs"
+    );
+    assert!(failures(&on).is_empty(), "{:#?}", failures(&on));
+}
+
+#[test]
+fn friction_lead_passes_the_step_with_a_low_bus_friction() {
+    // Measured: off, t90 0.825 / 0.925 s (the reference held at 0.3 g / u); on,
+    // 0.225 / 0.225 s, overshoot 2.2 / 1.6 %.
+    let (off, on) = iso_steps("mu reads 0.3", |c| c.controller.friction_lead = true);
+    assert!(
+        !failures(&off).is_empty(),
+        "the default now passes: update the docs"
+    );
+    assert!(failures(&on).is_empty(), "{:#?}", failures(&on));
+}
