@@ -44,9 +44,12 @@ use super::Inputs;
 pub const MAX_YAW_RATE_OFFSET_RADPS: f64 = 0.026;
 /// [m/s2] the largest lateral-acceleration offset learnt (1.5x a healthy sensor's 0.3).
 pub const MAX_LAT_ACCEL_OFFSET_MPS2: f64 = 0.45;
-/// [rad/s], [m/s2] learnt offsets smaller than these (about four times what the sensors'
-/// noise leaves in the learnt values, 0.025 deg/s and 0.01 m/s2) are not taken off: a
-/// healthy sensor's readings are left as they are.
+/// [rad/s], [m/s2] learnt offsets smaller than these are not taken off, so that a healthy
+/// sensor's readings are left as they are. Chosen as about four times what the sensors'
+/// noise leaves in the learnt values (0.025 deg/s, 0.01 m/s2), but learning from raw samples
+/// leaves more on a healthy accelerometer in some runs: 0.050-0.058 m/s2 in the straight
+/// before the ISO 7401 frequency sweep on the nominal, loaded and other-tire cars (noise
+/// seed 1), which is then taken off (docs/stability.md, "Sensor offsets").
 const MIN_YAW_RATE_OFFSET_RADPS: f64 = 0.0017;
 /// See [`MIN_YAW_RATE_OFFSET_RADPS`].
 const MIN_LAT_ACCEL_OFFSET_MPS2: f64 = 0.04;
