@@ -130,15 +130,16 @@ mod tests {
         // 0.3 g / u = 7.6 deg/s against the steering's 12.3.
         let p = VehicleParams::default();
         let k = p.understeer_gradient_rad_per_mps2();
-        let (u, delta) = (80.0 / 3.6, 27.9f64.to_radians() / 17.0);
-        let r_star = steady_state_yaw_rate(delta, u, 2.855, k);
+        let (u, delta) = (80.0 / 3.6, 27.9f64.to_radians() / p.steering_ratio);
+        let l = p.wheelbase_m;
+        let r_star = steady_state_yaw_rate(delta, u, l, k);
         let (mu_in_use, mu_shown) = (0.3, 0.3);
-        let old = desired_yaw_rate(delta, u, 2.855, k, mu_in_use);
+        let old = desired_yaw_rate(delta, u, l, k, mu_in_use);
         assert!(old < 0.75 * r_star, "{old} {r_star}");
         let lead = friction_lead(0.2, 0.1f64.to_radians(), 1f64.to_radians());
         assert_eq!(lead, 0.2);
         let mu = bound_friction(mu_in_use, mu_shown, lead);
-        let r_d = desired_yaw_rate(delta, u, 2.855, k, mu);
+        let r_d = desired_yaw_rate(delta, u, l, k, mu);
         assert!((r_d - r_star).abs() < 1e-12, "{r_d} {r_star}");
         // Past the sideslip margin the lead is gone: the friction in use, as before.
         assert_eq!(
