@@ -1,9 +1,10 @@
-//! The ISO 7401 step on the two mismatched vehicles where the default answers slower than
-//! the passive car (docs/standard-tests.md, "Where it is weak"), and the two switches, off by
-//! default, that fix it there (docs/stability.md): `offset_handover` with the IMU's biases of
-//! opposite sense, `friction_lead` with 0.3 on the bus over a dry road. Each is off by default
-//! because the whole suite finds one more run unstable where a Table 4 controller is stable;
-//! these tests hold what each one is for: with it on the step passes, with it off it does not.
+//! The ISO 7401 step on the mismatched vehicles where a switch of the controller decides
+//! whether it answers as fast as the passive car (docs/standard-tests.md, "Where it is
+//! weak"; docs/stability.md): `offset_handover`, on by default, with the IMU's biases of
+//! opposite sense; `friction_lead`, off by default (the whole suite finds one more run
+//! unstable where a Table 4 controller is stable with it), with 0.3 on the bus over a dry
+//! road. These tests hold what each one is for: with it on the step passes, with it off it
+//! does not.
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
@@ -65,14 +66,18 @@ fn failures(runs: &[Run]) -> Vec<String> {
 
 #[test]
 fn offset_handover_passes_the_step_with_opposite_imu_biases() {
-    // Measured: off, t90 0.695 s to the left and 26.4 % overshoot to the right; on,
-    // 0.225 / 0.220 s and 2.3 / 1.7 %.
-    let (off, on) = iso_steps("IMU bias opposite", |c| c.controller.offset_handover = true);
+    // Measured (default learning from the window's averages): on, t90 0.225 / 0.220 s and
+    // 2.3 / 1.7 % overshoot; off, the envelope takes the offset off twice and reads an
+    // outward slide that is not there (t90 0.695 s to the left, 26.4 % to the right, with
+    // the earlier raw-sample learning).
+    let (on, off) = iso_steps("IMU bias opposite", |c| {
+        c.controller.offset_handover = false
+    });
+    assert!(failures(&on).is_empty(), "{:#?}", failures(&on));
     assert!(
         !failures(&off).is_empty(),
-        "the default now passes: update the docs"
+        "the step passes without the hand-over too: update the docs"
     );
-    assert!(failures(&on).is_empty(), "{:#?}", failures(&on));
 }
 
 #[test]

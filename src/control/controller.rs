@@ -415,7 +415,7 @@ impl Controller {
                 0.0
             },
             offsets_learning: self.offsets.learning() != Learning::Held,
-            // The hand-over (off by default, `offset_handover`): with it off the envelope
+            // The hand-over (`offset_handover`, on by default): with it off the envelope
             // is told of no change and keeps its own offset as it learnt it.
             offsets_straight: self.params.offset_handover
                 && self.offsets.learning() == Learning::Straight,

@@ -37,7 +37,7 @@
 //! estimate takes over, so that what is left of a bias cannot build up a sideslip. Until the
 //! IMU's offsets are learnt going straight (`control::offsets`), the rate they may still
 //! make widens that gate and speeds the pull (outward only, in a turn). With
-//! `offset_handover` (off by default), when they are learnt, what of them the envelope had
+//! `offset_handover` (on by default), when they are learnt, what of them the envelope had
 //! learnt itself is handed over (not taken off twice), and what they drifted the integral
 //! by is pulled out while the car runs straight.
 //!
@@ -266,6 +266,18 @@ pub fn allowance(e: f64, c2: f64, dbeta: f64, c1: f64) -> f64 {
     }
 }
 
+/// [rad/s] the outward sideslip rate past which the car slides, for the no-push clamp:
+/// `envelope_slide_rate_radps` (past a linear car's transient sideslip lag, and a tire or
+/// load that differ from the model's), less what an IMU offset not yet learnt (`unknown`,
+/// beyond the bias band) could hide of a slide, and at least the bias band itself. Where the
+/// offsets are learnt, as after any straight, a linear transient does not trip it; where
+/// they are not (a corner entered with no straight before it), the clamp acts from the bias
+/// band, as a slide may then read slower than it is (docs/stability.md, "The no-push
+/// clamp's slide test").
+pub fn slide_rate(p: &ControllerParams, unknown: f64) -> f64 {
+    (p.envelope_slide_rate_radps - unknown).max(p.envelope_bias_rate_radps)
+}
+
 /// The band [`lower`, `upper`] kept within `reach` of the yaw rate `r`; where the band lies
 /// beyond it, its near edge.
 fn within_reach(lower: f64, upper: f64, r: f64, reach: f64) -> (f64, f64) {
@@ -470,9 +482,9 @@ impl Envelope {
                 upper = f64::INFINITY;
             }
         }
-        // While the car slides outward past the linear car's sideslip (beta' beyond what a
-        // bias shows, in the turn's sense), no reference asks for more yaw than it has.
-        let sliding = self.rate_lp_radps * turn < -p.envelope_bias_rate_radps
+        // While the car slides outward past the linear car's sideslip, no reference asks for
+        // more yaw than it has.
+        let sliding = self.rate_lp_radps * turn < -slide_rate(p, m.rate_offset_unknown_radps)
             && (beta - m.beta_lin_rad) * turn < 0.0;
         if sliding && p.envelope_no_push_while_sliding {
             if turn > 0.0 {

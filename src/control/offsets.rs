@@ -45,11 +45,12 @@ pub const MAX_YAW_RATE_OFFSET_RADPS: f64 = 0.026;
 /// [m/s2] the largest lateral-acceleration offset learnt (1.5x a healthy sensor's 0.3).
 pub const MAX_LAT_ACCEL_OFFSET_MPS2: f64 = 0.45;
 /// [rad/s], [m/s2] learnt offsets smaller than these are not taken off, so that a healthy
-/// sensor's readings are left as they are. Chosen as about four times what the sensors'
-/// noise leaves in the learnt values (0.025 deg/s, 0.01 m/s2), but learning from raw samples
-/// leaves more on a healthy accelerometer in some runs: 0.050-0.058 m/s2 in the straight
-/// before the ISO 7401 frequency sweep on the nominal, loaded and other-tire cars (noise
-/// seed 1), which is then taken off (docs/stability.md, "Sensor offsets").
+/// sensor's readings are left as they are: about four times what the sensors' noise leaves
+/// in the learnt values (0.025 deg/s, 0.01 m/s2; 0.015-0.016 m/s2 on the healthy
+/// accelerometers in the straight before the ISO 7401 frequency sweep). Learnt from the
+/// window's slow averages: from the raw samples the noise left 0.050-0.058 m/s2 there, over
+/// the threshold, and it was taken off a healthy sensor (docs/stability.md, "Sensor
+/// offsets").
 const MIN_YAW_RATE_OFFSET_RADPS: f64 = 0.0017;
 /// See [`MIN_YAW_RATE_OFFSET_RADPS`].
 const MIN_LAT_ACCEL_OFFSET_MPS2: f64 = 0.04;
@@ -297,6 +298,9 @@ impl SensorOffsets {
             return;
         }
         let k = (dt / LEARN_S).min(1.0);
+        // From the window's slow averages (0.25 s), not the raw samples, whose noise the
+        // learning's 0.15 s time constant alone leaves too much of.
+        let (r, ay) = (self.r.slow, self.ay.slow);
         self.yaw_rate_radps += k * (r - self.yaw_rate_radps);
         self.yaw_rate_radps = self
             .yaw_rate_radps

@@ -158,6 +158,15 @@ pub struct ControllerParams {
     /// While the car slides outward past the linear car's sideslip, the envelope asks for no
     /// more yaw than the car has.
     pub envelope_no_push_while_sliding: bool,
+    /// [rad/s] "slides" for that clamp: the sideslip rate outward beyond this, less what an
+    /// IMU offset not yet learnt could hide of a slide (`control::offsets`), and never less
+    /// than `envelope_bias_rate_radps`. A linear car's sideslip lags its lateral
+    /// acceleration, and on a car whose tires or load differ from the model's it runs past
+    /// the model's linear sideslip: at 0.25 deg/s the clamp held r_d in a third of the ISO
+    /// 7401 sweep's cycles there and raised its resonance; at 1.25 deg/s and more the sine
+    /// with dwell on mu 0.3 with 0.9 on the bus slides (docs/stability.md, "The no-push
+    /// clamp's slide test").
+    pub envelope_slide_rate_radps: f64,
     /// Beyond the paper, off by default: Eq 18's bound takes the friction the car has shown
     /// plus `envelope_mu_margin` where that is more than the friction in use, while the
     /// envelope's sideslip keeps to the linear car's, and the envelope's reach is capped by
@@ -165,12 +174,11 @@ pub struct ControllerParams {
     /// by what the car shows"). It passes the ISO 7401 step with a bus value that reads low
     /// and costs tire saturation in the sine with dwell on mu 0.3 with the true value.
     pub friction_lead: bool,
-    /// Beyond the paper, off by default: when `control::offsets` takes an IMU offset off the
-    /// measurements, what of it the envelope had learnt itself is handed over (not taken off
-    /// twice) and the drift it made of the kinematic sideslip is pulled out while the car runs
-    /// straight (docs/stability.md, "Sensor offsets", "Handed over"). It passes the ISO 7401
-    /// step with the IMU's biases of opposite sense and costs one run unstable where a Table 4
-    /// controller is stable.
+    /// Beyond the paper: when `control::offsets` takes an IMU offset off the measurements,
+    /// what of it the envelope had learnt itself is handed over (not taken off twice) and the
+    /// drift it made of the kinematic sideslip is pulled out while the car runs straight
+    /// (docs/stability.md, "Sensor offsets", "Handed over"). It passes the ISO 7401 step with
+    /// the IMU's biases of opposite sense.
     pub offset_handover: bool,
     /// Learn the gyro's and the lateral accelerometer's offsets while the car runs straight
     /// (and the gyro's at a standstill), take them off the measurements, and do not act on
@@ -214,8 +222,9 @@ impl Default for ControllerParams {
             envelope_moment_share: 1.0,
             envelope_mu_margin: 0.2,
             envelope_no_push_while_sliding: true,
+            envelope_slide_rate_radps: 0.9f64.to_radians(),
             friction_lead: false,
-            offset_handover: false,
+            offset_handover: true,
             sensor_offset_learning: true,
             coupling: 1.0,
             coupled_yaw_gain: 80_000.0,
@@ -280,6 +289,7 @@ impl Preset {
         p.envelope_moment_share = src.envelope_moment_share;
         p.envelope_mu_margin = src.envelope_mu_margin;
         p.envelope_no_push_while_sliding = src.envelope_no_push_while_sliding;
+        p.envelope_slide_rate_radps = src.envelope_slide_rate_radps;
     }
 }
 
@@ -417,6 +427,10 @@ impl ControllerParams {
                 self.envelope_moment_share,
             ),
             ("controller.envelope_mu_margin", self.envelope_mu_margin),
+            (
+                "controller.envelope_slide_rate_radps",
+                self.envelope_slide_rate_radps,
+            ),
         ];
         for (field, value) in positive {
             require_positive(field, value)?;

@@ -9,6 +9,8 @@ fn params() -> ControllerParams {
         envelope_beta_margin_rad: 1f64.to_radians(),
         envelope_washout_s: 1.0,
         envelope_bias_rate_radps: 0.5f64.to_radians(),
+        // The clamp's slide test at the bias band (its own test below sets it apart).
+        envelope_slide_rate_radps: 0.5f64.to_radians(),
         ..ControllerParams::default()
     }
 }
@@ -209,6 +211,58 @@ fn the_offset_shown_straight_ahead_is_learnt_and_a_slide_gets_no_push() {
         "{:?}",
         t.report()
     );
+}
+
+#[test]
+fn slide_rate_by_hand() {
+    // 0.9 deg/s, the bias band 0.25: an unlearnt offset of 0.4 deg/s lowers it to 0.5,
+    // one of 1 deg/s to the band.
+    let p = ControllerParams {
+        envelope_slide_rate_radps: 0.9 * DEG,
+        envelope_bias_rate_radps: 0.25 * DEG,
+        ..ControllerParams::default()
+    };
+    assert!((slide_rate(&p, 0.0) - 0.9 * DEG).abs() < 1e-15);
+    assert!((slide_rate(&p, 0.4 * DEG) - 0.5 * DEG).abs() < 1e-15);
+    assert_eq!(slide_rate(&p, 1.0 * DEG), 0.25 * DEG);
+}
+
+#[test]
+fn a_linear_transient_gets_its_push_unless_an_unlearnt_offset_could_hide_a_slide() {
+    // The band wide (c2 12 deg/s, the default), so that only the clamp holds r_d at r.
+    let p = ControllerParams {
+        envelope_beta_rate_radps: 12.0 * DEG,
+        envelope_slide_rate_radps: 0.9 * DEG,
+        envelope_bias_rate_radps: 0.25 * DEG,
+        ..params()
+    };
+    // A left turn at 20 m/s, a_y 4 m/s2, the sideslip growing outward at `rate` past the
+    // linear car's (0) for 0.5 s; Eq 18 asks for 0.35 rad/s.
+    let clamp = |rate: f64, unknown: f64| {
+        let m = Motion {
+            rate_offset_unknown_radps: unknown,
+            ..motion(0.2 + rate, 4.0, 0.0, 0.0)
+        };
+        let mut e = Envelope::default();
+        for _ in 0..100 {
+            e.limit(&p, 0.35, &m, 0.005);
+        }
+        let out = e.limit(&p, 0.35, &m, 0.005);
+        let r = e.report();
+        assert!(
+            r.beta_rad < -0.2 * DEG && r.upper_radps >= m.r_radps,
+            "{r:?}"
+        );
+        (out - m.r_radps).abs() < 1e-12
+    };
+    // 0.6 deg/s outward, within what a linear car's lag (and a tire unlike the model's)
+    // shows: not a slide, the band still lets r_d above the yaw rate.
+    assert!(!clamp(0.6 * DEG, 0.0));
+    // 1.5 deg/s: a slide, no push.
+    assert!(clamp(1.5 * DEG, 0.0));
+    // 0.6 deg/s with 0.5 deg/s of offset not yet learnt (a slide may read slower than it
+    // is): the clamp acts.
+    assert!(clamp(0.6 * DEG, 0.5 * DEG));
 }
 
 #[test]
