@@ -1,10 +1,11 @@
-//! The ISO 7401 step on the mismatched vehicles where a switch of the controller decides
-//! whether it answers as fast as the passive car (docs/standard-tests.md, "Where it is
-//! weak"; docs/stability.md): `offset_handover`, on by default, with the IMU's biases of
-//! opposite sense; `friction_lead`, off by default (the whole suite finds one more run
-//! unstable where a Table 4 controller is stable with it), with 0.3 on the bus over a dry
-//! road. These tests hold what each one is for: with it on the step passes, with it off it
-//! does not.
+//! ISO 7401 on the mismatched vehicles where a switch of the controller decides whether it
+//! answers as the passive car does (docs/standard-tests.md, "Where it is weak";
+//! docs/stability.md): `offset_handover`, on by default, in the frequency response with the
+//! IMU's biases of opposite sense; `friction_lead`, off by default (the whole suite finds
+//! one more run unstable where a Table 4 controller is stable with it), in the step with
+//! 0.3 on the bus over a dry road. These tests hold what each one is for: with it on the
+//! test passes, with it off it does not; and that the default passes the step with the
+//! opposite biases.
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
@@ -18,6 +19,21 @@ use tvgw::sim::standard::{run_test, sine_dwell, Context, Run, Test};
 /// `vehicle`, once as configured and once with `switch` applied, each judged against the
 /// passive car's steps on that vehicle (A from its slowly increasing steer, as the suite).
 fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>) {
+    let (off, on) = iso_runs(vehicle, Test::StepSteer, switch);
+    let iso = |runs: Vec<Run>| -> Vec<Run> {
+        let runs: Vec<Run> = runs
+            .into_iter()
+            .filter(|r| r.group.starts_with("ISO"))
+            .collect();
+        assert_eq!(runs.len(), 2, "{vehicle}: both ways");
+        runs
+    };
+    (iso(off), iso(on))
+}
+
+/// The runs of `test` of the default controller on `vehicle`, as configured and with
+/// `switch` applied, judged against the passive car's as the suite judges them.
+fn iso_runs(vehicle: &str, test: Test, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>) {
     let base = Config::embedded();
     let net = Network::embedded();
     let map = SignalMap::embedded(&net).unwrap();
@@ -31,7 +47,7 @@ fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>
         a_deg,
         baseline: None,
     };
-    let passive = run_test(&passive_bench, &ctx, Test::StepSteer).unwrap();
+    let passive = run_test(&passive_bench, &ctx, test).unwrap();
     let ctx = Context {
         a_deg,
         baseline: Some(&passive),
@@ -41,13 +57,7 @@ fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>
     switch(&mut switched);
     let [off, on] = [default, switched].map(|config| {
         let bench = m.bench(&config, &net, &map, Mode::MpcCoupled);
-        let runs: Vec<Run> = run_test(&bench, &ctx, Test::StepSteer)
-            .unwrap()
-            .into_iter()
-            .filter(|r| r.group.starts_with("ISO"))
-            .collect();
-        assert_eq!(runs.len(), 2, "{vehicle}: both ways");
-        runs
+        run_test(&bench, &ctx, test).unwrap()
     });
     (off, on)
 }
@@ -65,18 +75,27 @@ fn failures(runs: &[Run]) -> Vec<String> {
 }
 
 #[test]
-fn offset_handover_passes_the_step_with_opposite_imu_biases() {
-    // Measured (default learning from the window's averages): on, t90 0.225 / 0.220 s and
-    // 2.3 / 1.7 % overshoot; off, the envelope takes the offset off twice and reads an
-    // outward slide that is not there (t90 0.695 s to the left, 26.4 % to the right, with
-    // the earlier raw-sample learning).
-    let (on, off) = iso_steps("IMU bias opposite", |c| {
+fn the_default_passes_the_step_with_opposite_imu_biases() {
+    // Measured: t90 0.205 / 0.215 s, overshoot 2.3 / 1.7 % (before the clamp's slide test,
+    // the learning from the window's averages and the hand-over: 0.695 s to the left, 26.4 %
+    // to the right, where the passive car passes).
+    let (default, _) = iso_steps("IMU bias opposite", |_| {});
+    assert!(failures(&default).is_empty(), "{:#?}", failures(&default));
+}
+
+#[test]
+fn offset_handover_passes_the_frequency_response_with_opposite_imu_biases() {
+    // Measured: resonance 1.000 with the hand-over, 1.167 without (the passive car's
+    // + 0.02 is the bound): the offset taken off twice drifts the envelope's sideslip
+    // outward and the no-push clamp holds r_d through much of the sweep.
+    let (on, off) = iso_runs("IMU bias opposite", Test::FrequencyResponse, |c| {
         c.controller.offset_handover = false
     });
+    assert_eq!((on.len(), off.len()), (1, 1));
     assert!(failures(&on).is_empty(), "{:#?}", failures(&on));
     assert!(
         !failures(&off).is_empty(),
-        "the step passes without the hand-over too: update the docs"
+        "the sweep passes without the hand-over too: update the docs"
     );
 }
 
