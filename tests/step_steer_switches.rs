@@ -19,7 +19,7 @@ use tvgw::sim::standard::{run_test, sine_dwell, Context, Run, Test};
 /// `vehicle`, once as configured and once with `switch` applied, each judged against the
 /// passive car's steps on that vehicle (A from its slowly increasing steer, as the suite).
 fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>) {
-    let (off, on) = iso_runs(vehicle, Test::StepSteer, switch);
+    let (as_configured, switched) = iso_runs(vehicle, Test::StepSteer, switch);
     let iso = |runs: Vec<Run>| -> Vec<Run> {
         let runs: Vec<Run> = runs
             .into_iter()
@@ -28,7 +28,7 @@ fn iso_steps(vehicle: &str, switch: impl Fn(&mut Config)) -> (Vec<Run>, Vec<Run>
         assert_eq!(runs.len(), 2, "{vehicle}: both ways");
         runs
     };
-    (iso(off), iso(on))
+    (iso(as_configured), iso(switched))
 }
 
 /// The runs of `test` of the default controller on `vehicle`, as configured and with
@@ -55,11 +55,11 @@ fn iso_runs(vehicle: &str, test: Test, switch: impl Fn(&mut Config)) -> (Vec<Run
     let default = Entrant::of(Mode::MpcCoupled, &base).config(&base);
     let mut switched = default.clone();
     switch(&mut switched);
-    let [off, on] = [default, switched].map(|config| {
+    let [as_configured, with_switch] = [default, switched].map(|config| {
         let bench = m.bench(&config, &net, &map, Mode::MpcCoupled);
         run_test(&bench, &ctx, test).unwrap()
     });
-    (off, on)
+    (as_configured, with_switch)
 }
 
 /// Each run's failed criteria, named.
