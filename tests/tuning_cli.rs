@@ -18,6 +18,11 @@ fn sweep_and_suite_reject_bad_arguments_before_running() {
     assert!(!ok && err.contains("fast"), "{err}");
     let (ok, _, err) = tvgw(&["sweep", "--config", "no-such-file.toml"]);
     assert!(!ok && err.contains("no-such-file.toml"), "{err}");
+    // The noise seed is a number (the seed vehicles take the next two).
+    for cmd in ["sweep", "suite"] {
+        let (ok, _, err) = tvgw(&[cmd, "--seed", "seven"]);
+        assert!(!ok && err.contains("--seed"), "{cmd}: {err}");
+    }
 }
 
 #[test]

@@ -49,6 +49,12 @@ pub struct Args {
     /// Controller tuning the quick grid starts from: `paper` or `tuned`.
     #[arg(long, value_enum)]
     pub preset: Option<super::args::PresetArg>,
+    /// Sensor noise seed of the nominal vehicle (default: the configuration's
+    /// `plant.sensors.seed`, 1); the `seed 2` and `seed 3` vehicles take the next two, so a
+    /// run with another seed puts the whole set on other noise: a result that moves with the
+    /// seed is the noise's, not the controller's.
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -58,6 +64,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut config = Config::load(args.config.as_deref())?;
     if let Some(p) = args.preset {
         Preset::from(p).apply(&mut config.controller);
+    }
+    if let Some(seed) = args.seed {
+        config.plant.sensors.seed = seed;
     }
     let net = Network::embedded();
     let map = SignalMap::embedded(&net)?;

@@ -62,12 +62,16 @@ impl Mismatch {
 
 fn nominal(_: &mut VehicleParams, _: &mut PlantParams) {}
 
+/// The next noise seed after the configured one (seed 2 by default): the seed vehicles move
+/// with the configured seed, so that a suite run with another seed (`tvgw suite --seed`)
+/// puts every vehicle of the set on noise it was not run on before.
 fn seed_2(_: &mut VehicleParams, p: &mut PlantParams) {
-    p.sensors.seed = 2;
+    p.sensors.seed = p.sensors.seed.wrapping_add(1);
 }
 
+/// The configured seed + 2 (seed 3 by default), as [`seed_2`].
 fn seed_3(_: &mut VehicleParams, p: &mut PlantParams) {
-    p.sensors.seed = 3;
+    p.sensors.seed = p.sensors.seed.wrapping_add(2);
 }
 
 /// 300 kg of payload behind the rear axle's line and high: +13 % mass, +15 % yaw inertia,
@@ -121,19 +125,19 @@ pub fn documented() -> Vec<Mismatch> {
     vec![
         Mismatch {
             name: "nominal",
-            what: "the car is the controller's model; sensor noise seed 1",
+            what: "the car is the controller's model; the configured sensor noise seed (1)",
             apply: nominal,
             friction: None,
         },
         Mismatch {
             name: "seed 2",
-            what: "the car is the controller's model; sensor noise seed 2",
+            what: "the car is the controller's model; sensor noise seed 2 (the configured + 1)",
             apply: seed_2,
             friction: None,
         },
         Mismatch {
             name: "seed 3",
-            what: "the car is the controller's model; sensor noise seed 3",
+            what: "the car is the controller's model; sensor noise seed 3 (the configured + 2)",
             apply: seed_3,
             friction: None,
         },
@@ -222,7 +226,16 @@ mod tests {
         assert_eq!(p.sensors.lat_accel_bias_mps2, 0.0);
         let (_, p) = find("other tire").plant_of(&config);
         assert!(p.tire.pky1.abs() < config.plant.tire.pky1.abs());
+        assert_eq!(find("seed 2").plant_of(&config).1.sensors.seed, 2);
         assert_eq!(find("seed 3").plant_of(&config).1.sensors.seed, 3);
+        // Another configured seed moves the seed vehicles with it.
+        let mut seven = config.clone();
+        seven.plant.sensors.seed = 7;
+        let seeds: Vec<u64> = ["nominal", "seed 2", "seed 3", "loaded"]
+            .iter()
+            .map(|n| find(n).plant_of(&seven).1.sensors.seed)
+            .collect();
+        assert_eq!(seeds, [7, 8, 9, 7]);
         assert_eq!(
             find("mu reads 0.9").friction,
             Some(FrictionReport::Fixed(0.9))
