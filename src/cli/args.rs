@@ -2,10 +2,11 @@
 //! enums. clap stays here; each enum maps onto the library's type (`control::Mode`,
 //! `control::Preset`, `sim::scenario::ScenarioName`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
+use tvgw::config::Config;
 use tvgw::control::{Mode, Preset};
 use tvgw::gateway::TriggerMode;
 use tvgw::sim::bus::DEFAULT_STAGGER_S;
@@ -234,6 +235,23 @@ pub fn mode_of(controller: Option<ModeArg>, preset: Option<PresetArg>) -> Mode {
         Some(m) => m.into(),
         None => Preset::from(preset.unwrap_or_default()).mode(),
     }
+}
+
+/// The configuration of `path` (the embedded SUV without one) with the `preset`'s tuning and
+/// the sensor noise `seed` laid over it: what `simulate`, `suite` and `sweep` run.
+pub fn load_config(
+    path: Option<&Path>,
+    preset: Option<PresetArg>,
+    seed: Option<u64>,
+) -> anyhow::Result<Config> {
+    let mut config = Config::load(path)?;
+    if let Some(p) = preset {
+        Preset::from(p).apply(&mut config.controller);
+    }
+    if let Some(seed) = seed {
+        config.plant.sensors.seed = seed;
+    }
+    Ok(config)
 }
 
 #[cfg(test)]

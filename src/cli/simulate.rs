@@ -10,9 +10,9 @@ use anyhow::Context;
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
-use tvgw::config::{self, Config};
+use tvgw::config;
 use tvgw::control::envelope::EnvelopeReport;
-use tvgw::control::{Mode, Preset};
+use tvgw::control::Mode;
 use tvgw::gateway::{Gateway, TriggerMode};
 use tvgw::sim::closed_loop::{self, LoopParams, RunResult, SimVehicle};
 use tvgw::sim::envelope_plot::{self, EnvelopeRun};
@@ -102,13 +102,7 @@ struct Setup {
 }
 
 fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
-    let mut config = Config::load(args.vehicle.as_deref())?;
-    if let Some(p) = args.preset {
-        Preset::from(p).apply(&mut config.controller);
-    }
-    if let Some(seed) = args.seed {
-        config.plant.sensors.seed = seed;
-    }
+    let mut config = super::args::load_config(args.vehicle.as_deref(), args.preset, args.seed)?;
     let (net, map) = config::load_network(
         args.dbc.as_deref(),
         args.map.as_deref(),

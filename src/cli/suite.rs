@@ -10,8 +10,7 @@ use anyhow::Context;
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
-use tvgw::config::Config;
-use tvgw::control::{Mode, Preset};
+use tvgw::control::Mode;
 use tvgw::sim::mismatch::{self, Mismatch};
 use tvgw::sim::plot::FigureFormat;
 use tvgw::sim::standard::suite::{run_suite_of, Entrant};
@@ -79,13 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(p) = &args.plot {
         FigureFormat::of(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
-    let mut config = Config::load(args.config.as_deref())?;
-    if let Some(p) = args.preset {
-        Preset::from(p).apply(&mut config.controller);
-    }
-    if let Some(seed) = args.seed {
-        config.plant.sensors.seed = seed;
-    }
+    let config = super::args::load_config(args.config.as_deref(), args.preset, args.seed)?;
     let net = Network::embedded();
     let map = SignalMap::embedded(&net)?;
     let mut entrants: Vec<Entrant> = vec![Entrant::of(Mode::Off, &config)];

@@ -11,8 +11,7 @@ use anyhow::Context;
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
-use tvgw::config::Config;
-use tvgw::control::{Mode, Preset};
+use tvgw::control::Mode;
 use tvgw::sim::mismatch;
 use tvgw::sim::plot::FigureFormat;
 use tvgw::sim::standard::figure;
@@ -61,13 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(p) = &args.plot {
         FigureFormat::of(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
-    let mut config = Config::load(args.config.as_deref())?;
-    if let Some(p) = args.preset {
-        Preset::from(p).apply(&mut config.controller);
-    }
-    if let Some(seed) = args.seed {
-        config.plant.sensors.seed = seed;
-    }
+    let config = super::args::load_config(args.config.as_deref(), args.preset, args.seed)?;
     let net = Network::embedded();
     let map = SignalMap::embedded(&net)?;
     let grid = if args.quick {
