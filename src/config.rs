@@ -130,8 +130,8 @@ pub fn load_dbc(path: Option<&Path>) -> Result<Network, DbcError> {
     Network::parse(&text, &file)
 }
 
-/// The DBC file at `path` compiled leniently (`tvgw decode`, `tvgw dbc`): a message it cannot
-/// compile is skipped, and named in the warnings ([`Network::parse_lenient`]).
+/// The DBC file at `path` compiled leniently (every command's): a message it cannot compile
+/// is skipped, and named in the warnings ([`Network::parse_lenient`]).
 pub fn load_dbc_lenient(path: &Path) -> Result<(Network, Vec<DbcWarning>), DbcError> {
     let (text, file) = read_dbc(path)?;
     Network::parse_lenient(&text, &file)
@@ -180,22 +180,18 @@ pub enum NetworkError {
     DbcUnused { file: String },
 }
 
-/// The network and the map ([`load_dbc`], [`load_map`]). A map with a `[buses]` table names
-/// each bus's DBC (relative to the map file; a bus without `dbc` takes `dbc`, else the
-/// embedded network) and the network spans those buses; a bus whose `access` is not written
-/// is read-write when the map binds an output to it, else read only.
+/// The network and the map ([`load_dbc_lenient`], [`load_map`]), and what the DBCs' lenient
+/// loads left out or kept with a fault. A map with a `[buses]` table names each bus's DBC
+/// (relative to the map file; a bus without `dbc` takes `dbc`, else the embedded network) and
+/// the network spans those buses; a bus whose `access` is not written is read-write when the
+/// map binds an output to it, else read only.
+///
+/// Every DBC loads leniently, the daemon's too: a real car's DBC often has a message that
+/// cannot be compiled as written (signals sharing bits, an 11-bit identifier over 0x7FF)
+/// among hundreds the gateway never reads. Such a message is skipped and named in the
+/// warnings; a map that binds it, a message with its identifier, or a classic message over
+/// 8 bytes is an error naming the binding and the reason (`SignalMap::parse`).
 pub fn load_network(
-    dbc: Option<&Path>,
-    map: Option<&Path>,
-    wheel_radius_m: f64,
-) -> Result<(Network, SignalMap), NetworkError> {
-    load_network_by(dbc, map, wheel_radius_m, &mut load_dbc)
-}
-
-/// [`load_network`] with every DBC loaded leniently (`tvgw decode`): a message a DBC cannot
-/// compile is skipped and named in the warnings, on each bus as on one. A map that binds a
-/// skipped message is still an error.
-pub fn load_network_lenient(
     dbc: Option<&Path>,
     map: Option<&Path>,
     wheel_radius_m: f64,

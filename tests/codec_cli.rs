@@ -338,8 +338,8 @@ fn decode_checks_each_message_with_the_scheme_the_map_declares() {
 #[test]
 fn decode_over_several_buses_skips_a_bad_message_with_a_warning_naming_it() {
     // The production-style two-bus network with a message of overlapping signals added to the
-    // chassis DBC: `run` refuses the network, `decode` skips that message, says so, and decodes
-    // the rest on each bus.
+    // chassis DBC: every command's load (the daemon's too) skips that message, remembers it on
+    // its bus, and says so; `decode` decodes the rest on each bus.
     let d = tempfile::tempdir().unwrap();
     let oem = std::path::Path::new("dbc/examples/oem");
     for f in ["map.toml", "chassis.dbc", "powertrain.dbc"] {
@@ -352,9 +352,24 @@ fn decode_over_several_buses_skips_a_bad_message_with_a_warning_naming_it() {
     );
     std::fs::write(&chassis, text).unwrap();
     let map = d.path().join("map.toml");
-    assert!(tvgw::config::load_network(None, Some(&map), 0.35).is_err());
-    let (net, _, warnings) = tvgw::config::load_network_lenient(None, Some(&map), 0.35).unwrap();
+    let (net, _, warnings) = tvgw::config::load_network(None, Some(&map), 0.35).unwrap();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(net.skipped.len(), 1, "{:?}", net.skipped);
+    let chassis_bus = net.bus_by_name("chassis").unwrap();
+    assert_eq!(
+        (net.skipped[0].name.as_str(), net.skipped[0].bus),
+        ("BROKEN_MSG", chassis_bus)
+    );
+    // The same name on the other bus is another message: it is found, not refused.
+    assert!(net.message_named("powertrain.BROKEN_MSG").is_err());
+    let e = net
+        .message_named("chassis.BROKEN_MSG")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cannot be used") && e.contains("shares bits"),
+        "{e}"
+    );
     let tq = &net.messages[net.message_by_name("MOTOR_TORQUE_REQ_FL").unwrap()];
     let input = format!(
         "(1.000000) can0 3E8#0102030405060708\n(1.001000) can1 {:03X}#0000000000000000\n",

@@ -53,7 +53,7 @@ fn peak_beta_deg(rows: &[tvgw::sim::trace::TraceRow]) -> f64 {
 #[test]
 fn daemon_on_two_buses_never_sends_on_the_read_only_one_and_replays_exactly() {
     let cfg = Config::embedded();
-    let (net, map) =
+    let (net, map, _) =
         config::load_network(None, Some(&map_file()), cfg.vehicle.wheel_radius_m).unwrap();
     let ifaces: Vec<String> = net.buses.iter().map(|b| b.iface.clone().unwrap()).collect();
     assert_eq!(ifaces, ["can0", "can1"]);

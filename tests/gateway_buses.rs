@@ -25,7 +25,7 @@ fn example(name: &str) -> PathBuf {
 
 fn two_buses() -> (Config, Network, SignalMap) {
     let cfg = Config::embedded();
-    let (net, map) =
+    let (net, map, _) =
         config::load_network(None, Some(&example("map.toml")), cfg.vehicle.wheel_radius_m).unwrap();
     (cfg, net, map)
 }
@@ -70,9 +70,9 @@ fn a_bus_without_access_is_read_only_unless_an_output_is_on_it() {
     let (_dir, path) = edited_map("access = \"read\"\n", "");
     let (dir2, path2) = edited_map("access = \"read-write\"\n", "");
     let r = Config::embedded().vehicle.wheel_radius_m;
-    let (net, _) = config::load_network(None, Some(&path), r).unwrap();
+    let (net, _, _) = config::load_network(None, Some(&path), r).unwrap();
     assert_eq!(net.buses[0].access, Access::Read);
-    let (net, _) = config::load_network(None, Some(&path2), r).unwrap();
+    let (net, _, _) = config::load_network(None, Some(&path2), r).unwrap();
     assert_eq!(net.buses[1].access, Access::ReadWrite);
     drop(dir2);
 }
@@ -183,7 +183,7 @@ fn closed_loop_over_two_buses_sends_only_on_the_writable_one() {
 fn two_buses_drive_as_one_bus_with_the_same_messages() {
     let cfg = Config::embedded();
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-    let (one_net, one_map) = config::load_network(
+    let (one_net, one_map, _) = config::load_network(
         Some(&fixtures.join("oem_style.dbc")),
         Some(&fixtures.join("oem_style.map.toml")),
         cfg.vehicle.wheel_radius_m,

@@ -1,5 +1,6 @@
 //! `tvgw simulate` end to end: the README's command with embedded defaults, the trace and
-//! figure files, the user's steering profile and path, and errors that name what is wrong.
+//! figure files, the user's steering profile and path, a DBC with a broken message, and
+//! errors that name what is wrong.
 
 mod cli_support;
 
@@ -237,4 +238,58 @@ fn a_reader_that_goes_early_ends_it_without_a_panic() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(first.starts_with("step-steer off: "), "{first}");
     assert!(!err.contains("panicked"), "{err}");
+}
+
+/// A real car's DBC often has a broken message among hundreds the gateway never reads: every
+/// command (the daemon's too) skips it with a warning naming it and runs; a map that binds a
+/// broken message is refused, naming the binding and the fault.
+#[test]
+fn a_dbc_with_a_broken_message_runs_unless_the_map_binds_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = std::fs::read_to_string("dbc/tvgw.dbc").unwrap();
+    let broken = "BO_ 1500 BODY_STATUS: 8 BCM\n SG_ DOOR : 0|16@1+ (1,0) [0|0] \"\" XXX\n SG_ LAMP : 8|8@1+ (1,0) [0|0] \"\" XXX\n";
+    let car = dir.path().join("car.dbc");
+    std::fs::write(&car, format!("{dbc}\n{broken}")).unwrap();
+    let car = car.to_str().unwrap();
+    let (ok, out, err) = tvgw(&["simulate", "--scenario", "step-steer", "--dbc", car]);
+    assert!(ok, "{err}");
+    assert!(out.contains("step-steer mpc-coupled"), "{out}");
+    assert!(
+        err.contains("tvgw simulate: warning")
+            && err.contains("car.dbc")
+            && err.contains("BODY_STATUS")
+            && err.contains("message skipped"),
+        "{err}"
+    );
+    // The daemon loads it the same way: it gets as far as the CAN interface.
+    let (ok, _, err) = tvgw(&["run", "--iface", "tvgwnone0", "--dbc", car]);
+    assert!(!ok, "{err}");
+    assert!(
+        err.contains("BODY_STATUS") && err.contains("message skipped"),
+        "{err}"
+    );
+    assert!(
+        err.contains("tvgwnone0") && !err.contains("error: car.dbc"),
+        "{err}"
+    );
+    // The wheel speeds' message broken: refused, naming the map's key and the DBC's fault.
+    let bad = dir.path().join("bad.dbc");
+    let overlap = dbc.replace("WHEEL_SPEED_FR : 13|13@1+", "WHEEL_SPEED_FR : 12|13@1+");
+    assert_ne!(overlap, dbc);
+    std::fs::write(&bad, overlap).unwrap();
+    let bad = bad.to_str().unwrap();
+    for cmd in [
+        &["simulate", "--scenario", "step-steer", "--dbc", bad][..],
+        &["run", "--iface", "tvgwnone0", "--dbc", bad][..],
+    ] {
+        let (ok, _, err) = tvgw(cmd);
+        assert!(!ok, "{err}");
+        assert!(
+            err.contains("[inputs] wheel_speed_fl")
+                && err.contains("WHEEL_SPEEDS cannot be used")
+                && err.contains("bad.dbc")
+                && err.contains("shares bits"),
+            "{cmd:?}: {err}"
+        );
+    }
 }

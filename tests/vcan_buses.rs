@@ -36,7 +36,8 @@ fn map_file() -> PathBuf {
 }
 
 fn network() -> (Network, SignalMap) {
-    tvgw::config::load_network(None, Some(&map_file()), 0.35).unwrap()
+    let (net, map, _) = tvgw::config::load_network(None, Some(&map_file()), 0.35).unwrap();
+    (net, map)
 }
 
 /// The two interfaces, or `None` when the test cannot run here.

@@ -127,6 +127,9 @@ pub enum NameError {
     /// No message of that name (on that bus).
     #[error("message {name} is not in {within}")]
     NotFound { name: String, within: String },
+    /// The DBC has it, but the lenient load left it out ([`crate::can::dbc::SkippedMessage`]).
+    #[error("message {name} cannot be used: {reason}")]
+    Skipped { name: String, reason: String },
     /// Several buses have it: it must be written `BUS.NAME`.
     #[error("message {name} is on buses {}: write it as {}", buses.join(", "), buses.iter().map(|b| format!("{b}.{name}")).collect::<Vec<_>>().join(" or "))]
     Ambiguous { name: String, buses: Vec<String> },
@@ -158,6 +161,7 @@ impl Network {
         let mut buses = Vec::with_capacity(parts.len());
         let mut messages: Vec<Message> = Vec::new();
         let mut nodes: Vec<String> = Vec::new();
+        let mut skipped = Vec::new();
         for (k, (info, net)) in parts.into_iter().enumerate() {
             valid_bus_name(&info.name).map_err(|detail| JoinError::BusName {
                 name: info.name.clone(),
@@ -173,6 +177,10 @@ impl Network {
                 m.bus = Bus(k as u8);
                 messages.push(m);
             }
+            for mut s in net.skipped {
+                s.bus = Bus(k as u8);
+                skipped.push(s);
+            }
             for n in net.nodes {
                 if !nodes.contains(&n) {
                     nodes.push(n);
@@ -185,7 +193,9 @@ impl Network {
                 count: messages.len(),
             });
         }
-        Ok(Network::from_buses(messages, nodes, buses))
+        let mut net = Network::from_buses(messages, nodes, buses);
+        net.skipped = skipped;
+        Ok(net)
     }
 
     /// The bus called `name`.
@@ -229,19 +239,24 @@ impl Network {
                 return self
                     .messages_called(plain)
                     .find(|&m| self.messages[m].bus == b)
-                    .ok_or_else(|| NameError::NotFound {
-                        name: plain.to_string(),
-                        within: format!("bus {bus} ({})", self.buses[b.index()].source),
+                    .ok_or_else(|| {
+                        self.skipped_error(plain, Some(b))
+                            .unwrap_or_else(|| NameError::NotFound {
+                                name: plain.to_string(),
+                                within: format!("bus {bus} ({})", self.buses[b.index()].source),
+                            })
                     });
             }
         }
         let all: Vec<usize> = self.messages_called(name).collect();
         match all.as_slice() {
             [m] => Ok(*m),
-            [] => Err(NameError::NotFound {
-                name: name.to_string(),
-                within: self.source.clone(),
-            }),
+            [] => Err(self
+                .skipped_error(name, None)
+                .unwrap_or_else(|| NameError::NotFound {
+                    name: name.to_string(),
+                    within: self.source.clone(),
+                })),
             several => Err(NameError::Ambiguous {
                 name: name.to_string(),
                 buses: several
@@ -250,6 +265,17 @@ impl Network {
                     .collect(),
             }),
         }
+    }
+
+    /// Why `name` (on `bus`, or on any) is not a message, when the lenient load skipped it.
+    fn skipped_error(&self, name: &str, bus: Option<Bus>) -> Option<NameError> {
+        self.skipped
+            .iter()
+            .find(|s| s.name == name && bus.map_or(true, |b| s.bus == b))
+            .map(|s| NameError::Skipped {
+                name: name.to_string(),
+                reason: s.reason.clone(),
+            })
     }
 
     /// The name that [`Network::message_named`] reads back as message `m`: its own name, or

@@ -15,7 +15,8 @@ use can_dbc::{
     MultiplexIndicator, NumericValue,
 };
 
-use super::dbc::{self, DbcError, DbcWarning, Network};
+use super::bus::Bus;
+use super::dbc::{self, DbcError, DbcWarning, Network, SkippedMessage};
 use super::signal::{ByteOrder, Multiplex, Signal, ValueType, MAX_PAYLOAD};
 
 /// Vector's pseudo-message for signals that belong to no message.
@@ -170,6 +171,7 @@ pub(crate) fn compile(
     let ctx = Context::new(dbc, file);
     let mut warnings = Vec::new();
     let mut messages = Vec::with_capacity(dbc.messages.len());
+    let mut skipped = Vec::new();
     for m in &dbc.messages {
         if m.name == INDEPENDENT_SIGNALS {
             continue;
@@ -179,10 +181,23 @@ pub(crate) fn compile(
                 messages.push(msg);
                 warnings.extend(warning);
             }
-            Err(error) if lenient => warnings.push(DbcWarning {
-                error,
-                skipped: true,
-            }),
+            Err(error) if lenient => {
+                let (id, extended) = match m.id {
+                    MessageId::Standard(id) => (u32::from(id), false),
+                    MessageId::Extended(id) => (id, true),
+                };
+                skipped.push(SkippedMessage {
+                    bus: Bus(0),
+                    name: m.name.clone(),
+                    id,
+                    extended,
+                    reason: error.to_string(),
+                });
+                warnings.push(DbcWarning {
+                    error,
+                    skipped: true,
+                })
+            }
             Err(error) => return Err(error),
         }
     }
@@ -191,7 +206,10 @@ pub(crate) fn compile(
         .iter()
         .map(|n| ctx.node(&n.0).to_string())
         .collect();
-    let net = Network::assemble(messages, nodes, file, lenient.then_some(&mut warnings))?;
+    let mut net = Network::assemble(messages, nodes, file, lenient.then_some(&mut warnings))?;
+    // In file order: the messages that did not compile, then the identifiers or names taken.
+    skipped.append(&mut net.skipped);
+    net.skipped = skipped;
     Ok((net, warnings))
 }
 

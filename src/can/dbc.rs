@@ -12,10 +12,12 @@
 //! characters). A message is classic CAN (up to 8 bytes) unless its `VFrameFormat` says CAN FD
 //! (up to 64 bytes).
 //!
-//! Two loads: [`Network::parse`] is strict (the daemon: any bad message refuses the file);
-//! [`Network::parse_lenient`] (`tvgw decode`, `tvgw dbc`) skips a message it cannot compile and
-//! says so in a [`DbcWarning`] naming it, as cantools' non-strict load keeps the rest of a
-//! file.
+//! Two loads: [`Network::parse`] is strict (any bad message refuses the file);
+//! [`Network::parse_lenient`] skips a message it cannot compile and says so in a
+//! [`DbcWarning`] naming it, as cantools' non-strict load keeps the rest of a file. Every
+//! command loads a DBC file leniently: a real car's DBC often has a broken message the
+//! gateway never reads. The network remembers what it skipped ([`SkippedMessage`]), so that a
+//! map binding such a message is refused with the reason (`crate::config`).
 
 use std::collections::HashMap;
 use std::sync::OnceLock;
@@ -349,6 +351,21 @@ impl Message {
     }
 }
 
+/// A message of the DBC that the lenient load left out, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SkippedMessage {
+    /// Its bus.
+    pub bus: Bus,
+    /// Its name as the DBC writes it.
+    pub name: String,
+    /// Its identifier as written (possibly out of range: that may be why it was skipped).
+    pub id: u32,
+    /// It is written as an extended identifier.
+    pub extended: bool,
+    /// Why it was skipped (the strict load's error, naming the file and the signal).
+    pub reason: String,
+}
+
 /// Marks an 11-bit identifier without a message.
 const NO_MESSAGE: u16 = u16::MAX;
 
@@ -362,6 +379,8 @@ pub struct Network {
     pub nodes: Vec<String>,
     /// Where the DBC came from (file name, or each bus's), for messages.
     pub source: String,
+    /// The messages the lenient load left out (none from a strict load).
+    pub skipped: Vec<SkippedMessage>,
     /// The buses, by [`Bus`] index: one for a network compiled from one DBC.
     pub buses: Vec<BusInfo>,
     /// Per bus, the message index per 11-bit identifier (`NO_MESSAGE` where none): one load
@@ -471,6 +490,7 @@ impl Network {
             messages,
             nodes,
             source: super::bus::joined_source(&buses),
+            skipped: Vec::new(),
             buses,
             by_std_id,
             by_ext_id,
@@ -489,6 +509,7 @@ impl Network {
         let mut by_id = HashMap::new();
         let mut by_name = HashMap::new();
         let mut kept = Vec::with_capacity(messages.len());
+        let mut skipped = Vec::new();
         for m in messages {
             let taken = if by_id.contains_key(&(m.id, m.extended)) {
                 Some(format!(
@@ -508,6 +529,13 @@ impl Network {
                 };
                 match lenient.as_deref_mut() {
                     Some(w) => {
+                        skipped.push(SkippedMessage {
+                            bus: Bus(0),
+                            name: m.name.clone(),
+                            id: m.id,
+                            extended: m.extended,
+                            reason: error.to_string(),
+                        });
                         w.push(DbcWarning {
                             error,
                             skipped: true,
@@ -532,7 +560,9 @@ impl Network {
             });
         }
         let bus = BusInfo::new(MAIN_BUS_NAME, source, Access::ReadWrite);
-        Ok(Network::from_buses(kept, nodes, vec![bus]))
+        let mut net = Network::from_buses(kept, nodes, vec![bus]);
+        net.skipped = skipped;
+        Ok(net)
     }
 }
 

@@ -243,6 +243,35 @@ pub enum MapError {
     },
 }
 
+/// Whether message `m` can carry a bound signal on its bus: a DBC loaded leniently keeps a
+/// classic message longer than 8 bytes (no classic bus carries it) and skips a second
+/// message with an identifier or a name already taken (its frames, or the map's name, could
+/// be either).
+fn usable(net: &Network, m: usize) -> Result<(), String> {
+    let msg = &net.messages[m];
+    if !msg.fd && msg.len > 8 {
+        return Err(format!(
+            "message {} has {} bytes: a classic CAN frame carries at most 8 (a CAN FD message says so with VFrameFormat)",
+            msg.name, msg.len
+        ));
+    }
+    for s in net.skipped.iter().filter(|s| s.bus == msg.bus) {
+        if s.id == msg.id && s.extended == msg.extended {
+            return Err(format!(
+                "message {} has identifier 0x{:X}, and so has the DBC's message {}: a frame of it could be either",
+                msg.name, msg.id, s.name
+            ));
+        }
+        if s.name == msg.name {
+            return Err(format!(
+                "the DBC has two messages called {} (0x{:X} and 0x{:X}): the map's name could be either",
+                msg.name, msg.id, s.id
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn binding_error(file: &str, section: &'static str, key: &str, detail: String) -> MapError {
     MapError::Binding {
         file: file.to_string(),
@@ -495,6 +524,7 @@ impl BindCtx<'_> {
         let message = net
             .message_named(&e.message)
             .map_err(|why| binding_error(file, section, key, why.to_string()))?;
+        usable(net, message).map_err(|why| binding_error(file, section, key, why))?;
         let msg = &net.messages[message];
         let signal = msg.signal_index(&e.signal).ok_or_else(|| {
             binding_error(

@@ -351,3 +351,100 @@ fn malformed_entries_name_the_file_the_line_and_the_key() {
         assert!(e.contains(key), "{key}: {e}");
     }
 }
+
+/// The embedded DBC with `extra` messages appended, loaded leniently.
+fn lenient_with(extra: &str, edit: impl Fn(String) -> String) -> Network {
+    let text = format!(
+        "{}\n{extra}\n",
+        edit(crate::can::dbc::EMBEDDED_DBC.to_string())
+    );
+    Network::parse_lenient(&text, "car.dbc").unwrap().0
+}
+
+/// A message whose two signals share bits: a DBC error that strict loading refuses.
+const BROKEN: &str =
+    "BO_ 1500 BODY_STATUS: 8 BCM\n SG_ DOOR : 0|16@1+ (1,0) [0|0] \"\" XXX\n SG_ LAMP : 8|8@1+ (1,0) [0|0] \"\" XXX\n";
+
+#[test]
+fn a_broken_message_the_map_does_not_bind_is_skipped_and_remembered() {
+    // A real car's DBC: one broken message among those the gateway reads. The lenient load
+    // leaves it out and says why; the map binds everything else.
+    let net = lenient_with(BROKEN, |t| t);
+    assert!(net.message_by_name("BODY_STATUS").is_none());
+    assert_eq!(net.skipped.len(), 1, "{:?}", net.skipped);
+    let s = &net.skipped[0];
+    assert_eq!(
+        (s.name.as_str(), s.id, s.extended),
+        ("BODY_STATUS", 1500, false)
+    );
+    assert!(
+        s.reason.contains("car.dbc") && s.reason.contains("shares bits"),
+        "{s:?}"
+    );
+    let map = SignalMap::embedded(&net).unwrap();
+    let w = map.input(Input::WheelSpeedFl).unwrap();
+    assert_eq!(net.messages[w.message].name, "WHEEL_SPEEDS");
+    // Strictly loaded, the same file is refused whole.
+    let strict = format!("{}\n{BROKEN}\n", crate::can::dbc::EMBEDDED_DBC);
+    assert!(Network::parse(&strict, "car.dbc").is_err());
+}
+
+#[test]
+fn a_map_binding_a_skipped_message_names_the_binding_and_why() {
+    let overlap = lenient_with("", |t| {
+        t.replace("WHEEL_SPEED_FR : 13|13@1+", "WHEEL_SPEED_FR : 12|13@1+")
+    });
+    let e = SignalMap::embedded(&overlap).unwrap_err().to_string();
+    assert!(
+        e.contains("[inputs] wheel_speed_fl")
+            && e.contains("WHEEL_SPEEDS cannot be used")
+            && e.contains("car.dbc")
+            && e.contains("shares bits with signal WHEEL_SPEED_FL"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_bound_message_whose_identifier_or_name_another_message_takes_is_refused() {
+    // The second message with 0xB0 (WHEEL_SPEEDS) is skipped: a frame 0xB0 could be either.
+    let id = lenient_with(
+        "BO_ 176 OTHER_WHEELS: 8 XXX\n SG_ A : 0|16@1+ (1,0) [0|0] \"\" XXX\n",
+        |t| t,
+    );
+    assert_eq!(id.skipped.len(), 1);
+    let e = SignalMap::embedded(&id).unwrap_err().to_string();
+    assert!(
+        e.contains("wheel_speed_fl") && e.contains("0xB0") && e.contains("OTHER_WHEELS"),
+        "{e}"
+    );
+    // A second WHEEL_SPEEDS under another identifier: the map's name could be either.
+    let name = lenient_with(
+        "BO_ 1900 WHEEL_SPEEDS: 8 XXX\n SG_ A : 0|16@1+ (1,0) [0|0] \"\" XXX\n",
+        |t| t,
+    );
+    let e = SignalMap::embedded(&name).unwrap_err().to_string();
+    assert!(
+        e.contains("two messages called WHEEL_SPEEDS") && e.contains("0x76C"),
+        "{e}"
+    );
+    // The same twin of a message the map does not bind is only a warning.
+    let unbound = lenient_with(
+        "BO_ 1500 OTHER: 8 XXX\n SG_ A : 0|16@1+ (1,0) [0|0] \"\" XXX\n",
+        |t| format!("{t}\n{BROKEN}\n"),
+    );
+    assert_eq!(unbound.skipped.len(), 1, "{:?}", unbound.skipped);
+    assert!(SignalMap::embedded(&unbound).is_ok());
+}
+
+#[test]
+fn a_bound_classic_message_over_8_bytes_is_refused() {
+    // Kept by the lenient load (it decodes as written), but no classic bus carries it.
+    let net = lenient_with("", |t| {
+        t.replace("BO_ 176 WHEEL_SPEEDS: 8", "BO_ 176 WHEEL_SPEEDS: 16")
+    });
+    let e = SignalMap::embedded(&net).unwrap_err().to_string();
+    assert!(
+        e.contains("wheel_speed_fl") && e.contains("16 bytes") && e.contains("at most 8"),
+        "{e}"
+    );
+}

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use tvgw::can::dbc::DbcWarning;
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
 use tvgw::config::Config;
@@ -32,18 +33,47 @@ pub struct NetworkArgs {
 
 impl NetworkArgs {
     /// The network and the map these options name, for a vehicle whose wheels roll on
-    /// `wheel_radius_m` [m] (wheel speeds in linear units).
-    pub fn load(&self, wheel_radius_m: f64) -> anyhow::Result<(Network, SignalMap)> {
-        Ok(tvgw::config::load_network(
+    /// `wheel_radius_m` [m] (wheel speeds in linear units); each message a DBC's lenient load
+    /// skipped (or kept with a fault) is reported as a warning of `command`.
+    pub fn load(&self, wheel_radius_m: f64, command: &str) -> anyhow::Result<(Network, SignalMap)> {
+        load_network(
             self.dbc.as_deref(),
             self.map.as_deref(),
             wheel_radius_m,
-        )?)
+            command,
+        )
     }
 
     /// Each bus's interface ([`tvgw::config::bus_ifaces`]), `iface` being `--iface`.
     pub fn ifaces(&self, net: &Network, iface: Option<&str>) -> anyhow::Result<Vec<String>> {
         Ok(tvgw::config::bus_ifaces(net, iface, &self.buses)?)
+    }
+}
+
+/// [`tvgw::config::load_network`], each of the DBCs' warnings reported as one of `command`
+/// ([`warn_dbc`]).
+pub fn load_network(
+    dbc: Option<&Path>,
+    map: Option<&Path>,
+    wheel_radius_m: f64,
+    command: &str,
+) -> anyhow::Result<(Network, SignalMap)> {
+    let (net, map, warnings) = tvgw::config::load_network(dbc, map, wheel_radius_m)?;
+    warn_dbc(command, &warnings);
+    Ok((net, map))
+}
+
+/// Each message a DBC's lenient load skipped or kept with a fault, on stderr: through tracing
+/// where the command logs with it (the daemon, the simulated vehicle), else as
+/// `tvgw COMMAND: warning: ...`.
+pub fn warn_dbc(command: &str, warnings: &[DbcWarning]) {
+    let traced = tracing::dispatcher::has_been_set();
+    for w in warnings {
+        if traced {
+            tracing::warn!("DBC: {w}");
+        } else {
+            eprintln!("tvgw {command}: warning: {w}");
+        }
     }
 }
 

@@ -36,9 +36,7 @@ pub fn load_lenient(path: Option<&std::path::Path>, command: &str) -> anyhow::Re
         return Ok(Network::embedded());
     };
     let (net, warnings) = tvgw::config::load_dbc_lenient(p)?;
-    for w in &warnings {
-        eprintln!("tvgw {command}: warning: {w}");
-    }
+    super::args::warn_dbc(command, &warnings);
     Ok(net)
 }
 

@@ -66,11 +66,8 @@ fn network(args: &Args) -> anyhow::Result<(Network, Option<SignalMap>, Vec<Strin
         let text =
             std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?;
         if !map_buses::declared(&text, &p.display().to_string())?.is_empty() {
-            let (net, map, warnings) =
-                tvgw::config::load_network_lenient(args.dbc.as_deref(), Some(p), radius)?;
-            for w in &warnings {
-                eprintln!("tvgw decode: warning: {w}");
-            }
+            let (net, map) =
+                super::args::load_network(args.dbc.as_deref(), Some(p), radius, "decode")?;
             let ifaces = tvgw::config::bus_ifaces(&net, None, &args.buses)?;
             return Ok((net, Some(map), ifaces));
         }

@@ -363,7 +363,7 @@ impl Replay<'_> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = Config::load(args.config.as_deref())?;
-    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m, "replay")?;
     let own = OwnFrames::new(&net, &map);
     let gw = Gateway::new(&config.core(), net, map, args.controller.into())?;
     super::run::report_unprotected(&gw);

@@ -82,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Preset::from(p).apply(&mut config.controller);
     }
     let mode = mode_of(args.controller, args.preset);
-    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
+    let (net, map) = args.network.load(config.vehicle.wheel_radius_m, "run")?;
     let gateway = Gateway::new(&config.core(), net, map, mode)?;
     report_unprotected(&gateway);
     let mut params = config.gateway.clone();

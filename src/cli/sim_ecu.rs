@@ -76,7 +76,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(seed) = args.seed {
         config.plant.sensors.seed = seed;
     }
-    let (net, map) = args.network.load(config.vehicle.wheel_radius_m)?;
+    let (net, map) = args
+        .network
+        .load(config.vehicle.wheel_radius_m, "sim-ecu")?;
     let scenario = args
         .scenario_args
         .build(args.scenario.into(), &config.vehicle)?;

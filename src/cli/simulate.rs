@@ -10,7 +10,6 @@ use anyhow::Context;
 
 use tvgw::can::map::SignalMap;
 use tvgw::can::Network;
-use tvgw::config;
 use tvgw::control::envelope::EnvelopeReport;
 use tvgw::control::Mode;
 use tvgw::gateway::{Gateway, TriggerMode};
@@ -103,10 +102,11 @@ struct Setup {
 
 fn setup(scenario: ScenarioArg, args: &Options) -> anyhow::Result<Setup> {
     let mut config = super::args::load_config(args.vehicle.as_deref(), args.preset, args.seed)?;
-    let (net, map) = config::load_network(
+    let (net, map) = super::args::load_network(
         args.dbc.as_deref(),
         args.map.as_deref(),
         config.vehicle.wheel_radius_m,
+        "simulate",
     )?;
     let scenario = args.scenario.build(scenario.into(), &config.vehicle)?;
     if let Some(t) = args.trigger {

@@ -53,7 +53,10 @@ def raw_bounds(sig):
         a = (sig.minimum - sig.offset) / sig.scale
         b = (sig.maximum - sig.offset) / sig.scale
         a, b = min(a, b), max(a, b)
-        lo, hi = max(lo, math.ceil(a - 1e-9)), min(hi, math.floor(b + 1e-9))
+        a, b = max(lo, math.ceil(a - 1e-9)), min(hi, math.floor(b + 1e-9))
+        # A range the raw field cannot reach (some DBCs have one) leaves the raw field's own.
+        if a <= b:
+            lo, hi = a, b
     return lo, hi
 
 
