@@ -14,7 +14,9 @@
 //!   pieces (for 4 bits: the XOR of every nibble);
 //! * [`nibble_sum_complement`]: the value that makes the sum of every nibble, checksum
 //!   included, a multiple of 2^`width` (for 4 bits: `(16 - sum % 16) % 16`);
-//! * [`bit_count_xor`]: the number of set bits XOR a constant, in `width` bits.
+//! * [`bit_count_xor`]: the number of set bits XOR a constant, in `width` bits;
+//! * [`nibble_sum`], [`byte_sum`] and [`sum_in_width`]: the sums of the vehicle makers'
+//!   schemes (`e2e::Algorithm::NibbleSum`, `ByteSum`), constant and identifier added there.
 
 /// A CRC of up to 16 bits, not reflected, table-driven (one lookup per byte).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -106,14 +108,27 @@ pub fn xor_fold(bytes: impl IntoIterator<Item = u8>, width: u32) -> u8 {
     folded as u8
 }
 
-/// The `width`-bit (1 to 8) value that brings the sum of every nibble of `bytes` plus itself
-/// to a multiple of 2^`width`: `(-sum) mod 2^width`.
-pub fn nibble_sum_complement(bytes: impl IntoIterator<Item = u8>, width: u32) -> u8 {
-    let sum: u32 = bytes
+/// The sum of the nibbles of `bytes`.
+pub fn nibble_sum(bytes: impl IntoIterator<Item = u8>) -> u32 {
+    bytes
         .into_iter()
         .map(|b| u32::from(b & 0x0F) + u32::from(b >> 4))
-        .sum();
-    (0u32.wrapping_sub(sum) & mask(width.clamp(1, 8))) as u8
+        .sum()
+}
+
+/// The sum of `bytes`.
+pub fn byte_sum(bytes: impl IntoIterator<Item = u8>) -> u32 {
+    bytes.into_iter().map(u32::from).sum()
+}
+
+/// `v` in `width` bits (1 to 8): a sum or a difference taken modulo 2^width.
+pub fn sum_in_width(v: u32, width: u32) -> u8 {
+    (v & mask(width.clamp(1, 8))) as u8
+}
+
+/// The two's complement of the sum of the nibbles of `bytes`, in `width` bits (1 to 8).
+pub fn nibble_sum_complement(bytes: impl IntoIterator<Item = u8>, width: u32) -> u8 {
+    sum_in_width(0u32.wrapping_sub(nibble_sum(bytes)), width)
 }
 
 /// The number of set bits of `bytes` XOR `constant`, in `width` bits (1 to 8).

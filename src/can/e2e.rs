@@ -22,8 +22,13 @@
 //!   the entry of a 16-byte data-ID list the counter selects;
 //! * AUTOSAR E2E Profile 5: CRC-16/CCITT-FALSE over the payload without the 2 CRC bytes, then
 //!   the data ID, low byte first (the CRC's byte order is its DBC signal's);
-//! * `Xor`, `NibbleSum`, `BitCountXor`: the simple checksums of 1 to 8 bits, over the payload
-//!   with the checksum fields, and unless the map says otherwise the counter fields, as 0.
+//! * `Crc8J1850`: CRC-8/SAE-J1850 over the payload without the CRC byte, no identifier
+//!   (Chrysler's);
+//! * `Xor`, `NibbleSum`, `ByteSum`, `BitCountXor`: the simple checksums of 1 to 8 bits, over
+//!   the payload with the checksum fields, and unless the map says otherwise the counter
+//!   fields, as 0; the two sums may add the identifier (its four bytes, least significant
+//!   first, as a 29-bit or 11-bit number), a constant and, the byte sum, the length: the
+//!   schemes of Honda, Toyota, Subaru, Tesla and PSA vehicles (`dbc/README.md`).
 //!
 //! A counter of `width` bits counts `+step mod modulus` (modulus 2^width unless declared, 15 for
 //! Profile 1). [`Scheme::verify`] checks one frame and returns its counter; the counter
@@ -31,7 +36,7 @@
 //! allocates: a scheme is a small `Copy` value and works on the caller's bytes.
 
 use super::checksum::{
-    bit_count_xor, nibble_sum_complement, xor_fold, Crc, CRC16_CCITT_FALSE, CRC8_H2F,
+    bit_count_xor, byte_sum, nibble_sum, sum_in_width, xor_fold, Crc, CRC16_CCITT_FALSE, CRC8_H2F,
     CRC8_SAE_J1850, CRC8_SAE_J1850_ZERO,
 };
 use super::dbc::Message;
@@ -105,10 +110,22 @@ pub enum Algorithm {
     Profile2 { data_ids: [u8; 16] },
     /// AUTOSAR E2E Profile 5 with its data ID.
     Profile5 { data_id: u16 },
+    /// CRC-8/SAE-J1850 over the payload alone (no identifier byte: Chrysler's).
+    Crc8J1850,
     /// XOR of the payload bytes, folded to the field's width.
     Xor,
-    /// The complemented (two's complement) sum of the payload's nibbles.
-    NibbleSum,
+    /// `constant` less the sum of the payload's nibbles (and with `include_id` the
+    /// identifier's), in the field's width: 0 for the plain complemented sum; Honda's is 8
+    /// (11 for an extended identifier), PSA's a constant per message.
+    NibbleSum { constant: u8, include_id: bool },
+    /// `constant` plus the sum of the payload's bytes, with `include_id` the identifier's bytes
+    /// and with `include_length` the payload's length, in the field's width: Toyota's is the
+    /// sum with both, Subaru's and Tesla's with the identifier.
+    ByteSum {
+        constant: u8,
+        include_id: bool,
+        include_length: bool,
+    },
     /// The number of set bits of the payload XOR `constant`.
     BitCountXor { constant: u8 },
 }
@@ -118,7 +135,10 @@ impl Algorithm {
     /// bytes of this many bits.
     fn crc_bits(&self) -> Option<u32> {
         match self {
-            Algorithm::Tvgw | Algorithm::Profile1 { .. } | Algorithm::Profile2 { .. } => Some(8),
+            Algorithm::Tvgw
+            | Algorithm::Crc8J1850
+            | Algorithm::Profile1 { .. }
+            | Algorithm::Profile2 { .. } => Some(8),
             Algorithm::Profile5 { .. } => Some(16),
             _ => None,
         }
@@ -403,9 +423,31 @@ impl Scheme {
                 let reg = crc_over(c, c.start(), data, cs.skip);
                 c.finish(c.step(c.step(reg, lo), hi))
             }
+            Algorithm::Crc8J1850 => {
+                let c = &CRC8_SAE_J1850;
+                c.finish(crc_over(c, c.start(), data, cs.skip))
+            }
             Algorithm::Xor => u16::from(xor_fold(self.simple_input(cs, msg, data), w)),
-            Algorithm::NibbleSum => {
-                u16::from(nibble_sum_complement(self.simple_input(cs, msg, data), w))
+            Algorithm::NibbleSum {
+                constant,
+                include_id,
+            } => {
+                let id = msg.id.to_le_bytes().into_iter().filter(|_| include_id);
+                let sum = nibble_sum(self.simple_input(cs, msg, data).chain(id));
+                u16::from(sum_in_width(u32::from(constant).wrapping_sub(sum), w))
+            }
+            Algorithm::ByteSum {
+                constant,
+                include_id,
+                include_length,
+            } => {
+                let id = msg.id.to_le_bytes().into_iter().filter(|_| include_id);
+                let len = u32::from(include_length) * data.len() as u32;
+                let sum = byte_sum(self.simple_input(cs, msg, data).chain(id));
+                u16::from(sum_in_width(
+                    u32::from(constant).wrapping_add(sum).wrapping_add(len),
+                    w,
+                ))
             }
             Algorithm::BitCountXor { constant } => {
                 u16::from(bit_count_xor(self.simple_input(cs, msg, data), constant, w))
@@ -518,3 +560,7 @@ pub fn verify(msg: &Message, data: &[u8]) -> Result<u8, E2eError> {
 #[cfg(test)]
 #[path = "e2e_tests.rs"]
 mod tests;
+
+#[cfg(test)]
+#[path = "e2e_makers_tests.rs"]
+mod makers_tests;

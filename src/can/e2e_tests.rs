@@ -12,19 +12,27 @@ use crate::can::dbc::Network;
 /// A one-message network: `BO_ 100 M: len A` with `signals` (DBC `SG_` lines), CAN FD when
 /// longer than 8 bytes.
 fn message(len: usize, signals: &str) -> Network {
+    message_with_id(100, len, signals)
+}
+
+/// [`message`] with the DBC identifier `id` (bit 31 set: extended).
+pub(super) fn message_with_id(id: u32, len: usize, signals: &str) -> Network {
     let fd = if len > 8 {
-        "BA_DEF_ BO_ \"VFrameFormat\" ENUM \"StandardCAN\",\"ExtendedCAN\",\"StandardCAN_FD\";\n\
-         BA_DEF_DEF_ \"VFrameFormat\" \"StandardCAN\";\nBA_ \"VFrameFormat\" BO_ 100 2;\n"
+        format!(
+            "BA_DEF_ BO_ \"VFrameFormat\" ENUM \"StandardCAN\",\"ExtendedCAN\",\"StandardCAN_FD\";\n\
+             BA_DEF_DEF_ \"VFrameFormat\" \"StandardCAN\";\nBA_ \"VFrameFormat\" BO_ {id} 2;\n"
+        )
     } else {
-        ""
+        String::new()
     };
-    let text =
-        format!("VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\nBO_ 100 M: {len} A\n{signals}\n\n{fd}");
+    let text = format!(
+        "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\nBO_ {id} M: {len} A\n{signals}\n\n{fd}"
+    );
     Network::parse(&text, "e2e-test.dbc").unwrap()
 }
 
 /// 500 pseudo-random 8-byte payloads (an LCG from `seed`).
-fn payloads(mut seed: u64) -> impl Iterator<Item = [u8; 8]> {
+pub(super) fn payloads(mut seed: u64) -> impl Iterator<Item = [u8; 8]> {
     (0..500).map(move |_| {
         seed = seed
             .wrapping_mul(6364136223846793005)
@@ -33,11 +41,11 @@ fn payloads(mut seed: u64) -> impl Iterator<Item = [u8; 8]> {
     })
 }
 
-fn idx(m: &Message, name: &str) -> usize {
+pub(super) fn idx(m: &Message, name: &str) -> usize {
     m.signal_index(name).unwrap()
 }
 
-fn counter(m: &Message, signals: &[&str], modulus: u16) -> Counter {
+pub(super) fn counter(m: &Message, signals: &[&str], modulus: u16) -> Counter {
     let s: Vec<usize> = signals.iter().map(|n| idx(m, n)).collect();
     Counter {
         fields: Fields::new(m, &s).unwrap(),
@@ -423,7 +431,13 @@ fn nibble_sum_and_xor_match_vehicle_implementations() {
         )
         .unwrap()
     };
-    let nibble = scheme(Algorithm::NibbleSum, true);
+    let nibble = scheme(
+        Algorithm::NibbleSum {
+            constant: 0,
+            include_id: false,
+        },
+        true,
+    );
     let xor = scheme(Algorithm::Xor, true);
     let nibble_sum = |d: &[u8; 8]| -> u8 {
         let s: u32 = d
@@ -447,7 +461,13 @@ fn nibble_sum_and_xor_match_vehicle_implementations() {
         assert!(xor.verify(m, &d).is_ok());
     }
     // Outside the counter (the default): the counter does not change the checksum.
-    let outside = scheme(Algorithm::NibbleSum, false);
+    let outside = scheme(
+        Algorithm::NibbleSum {
+            constant: 0,
+            include_id: false,
+        },
+        false,
+    );
     let (mut a, mut b) = (
         [0x12u8, 0x34, 0, 0, 0, 0, 0, 0],
         [0x12u8, 0x34, 0, 0, 0, 0, 0, 0],
@@ -577,7 +597,19 @@ fn schemes_with_a_part_in_the_wrong_place_are_refused_with_the_reason() {
         Scheme::new(m, None, Some((&[wide][..], Algorithm::Xor, false))).unwrap_err(),
         "a 12-bit checksum: this one has 1 to 8"
     );
-    assert!(Scheme::new(m, None, Some((&[data][..], Algorithm::NibbleSum, false))).is_ok());
+    assert!(Scheme::new(
+        m,
+        None,
+        Some((
+            &[data][..],
+            Algorithm::NibbleSum {
+                constant: 0,
+                include_id: false
+            },
+            false
+        ))
+    )
+    .is_ok());
     let p2 = Algorithm::Profile2 { data_ids: [7; 16] };
     for counter in [None, Some(on(&[data], 17))] {
         assert_eq!(

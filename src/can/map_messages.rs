@@ -58,16 +58,20 @@ struct ChecksumEntry {
     data_ids: Option<Vec<u32>>,
     constant: Option<u32>,
     include_counter: Option<bool>,
+    include_id: Option<bool>,
+    include_length: Option<bool>,
 }
 
 /// The algorithm names of the map, in the order of the documentation.
-pub const ALGORITHMS: [&str; 7] = [
+pub const ALGORITHMS: [&str; 9] = [
     "tvgw",
     "e2e-profile1",
     "e2e-profile2",
     "e2e-profile5",
+    "crc8-j1850",
     "xor",
     "nibble-sum",
+    "byte-sum",
     "bit-count-xor",
 ];
 
@@ -140,10 +144,19 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
         "e2e-profile5" => Algorithm::Profile5 {
             data_id: data_id(ctx, c)?,
         },
+        "crc8-j1850" => Algorithm::Crc8J1850,
         "xor" => Algorithm::Xor,
-        "nibble-sum" => Algorithm::NibbleSum,
+        "nibble-sum" => Algorithm::NibbleSum {
+            constant: constant(ctx, c)?,
+            include_id: c.include_id.unwrap_or(false),
+        },
+        "byte-sum" => Algorithm::ByteSum {
+            constant: constant(ctx, c)?,
+            include_id: c.include_id.unwrap_or(false),
+            include_length: c.include_length.unwrap_or(false),
+        },
         "bit-count-xor" => Algorithm::BitCountXor {
-            constant: number(ctx, ".checksum.constant", c.constant.unwrap_or(0), 255)? as u8,
+            constant: constant(ctx, c)?,
         },
         other => {
             return Err(ctx.err(
@@ -155,10 +168,8 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
     let p1 = matches!(alg, Algorithm::Profile1 { .. });
     let p2 = matches!(alg, Algorithm::Profile2 { .. });
     let id = p1 || p2 || matches!(alg, Algorithm::Profile5 { .. });
-    let simple = matches!(
-        alg,
-        Algorithm::Xor | Algorithm::NibbleSum | Algorithm::BitCountXor { .. }
-    );
+    let sum = matches!(alg, Algorithm::NibbleSum { .. } | Algorithm::ByteSum { .. });
+    let simple = sum || matches!(alg, Algorithm::Xor | Algorithm::BitCountXor { .. });
     let unused = [
         ("data_id", !id && c.data_id.is_some()),
         ("data_ids", !p2 && c.data_ids.is_some()),
@@ -166,9 +177,14 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
         ("data_id_nibble", !p1 && c.data_id_nibble.is_some()),
         (
             "constant",
-            !matches!(alg, Algorithm::BitCountXor { .. }) && c.constant.is_some(),
+            !sum && !matches!(alg, Algorithm::BitCountXor { .. }) && c.constant.is_some(),
         ),
         ("include_counter", !simple && c.include_counter.is_some()),
+        ("include_id", !sum && c.include_id.is_some()),
+        (
+            "include_length",
+            !matches!(alg, Algorithm::ByteSum { .. }) && c.include_length.is_some(),
+        ),
     ];
     match unused.iter().find(|(_, bad)| *bad) {
         Some((name, _)) => Err(ctx.err(
@@ -177,6 +193,11 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
         )),
         None => Ok(alg),
     }
+}
+
+/// The 8-bit `constant` of a simple checksum (default 0).
+fn constant(ctx: &Ctx, c: &ChecksumEntry) -> Result<u8, MapError> {
+    Ok(number(ctx, ".checksum.constant", c.constant.unwrap_or(0), 255)? as u8)
 }
 
 /// The 16-bit `data_id` an algorithm needs.

@@ -176,6 +176,24 @@ const BAD: &[(&str, &str, &str, &str)] = &[
         "not used by algorithm \"nibble-sum\"",
     ),
     (
+        "algorithm = \"nibble-sum\" }",
+        "algorithm = \"nibble-sum\", include_length = true }",
+        "ESP12.checksum.include_length",
+        "not used by algorithm \"nibble-sum\"",
+    ),
+    (
+        "algorithm = \"xor\"",
+        "algorithm = \"xor\", include_id = true",
+        "SAS11.checksum.include_id",
+        "not used by algorithm \"xor\"",
+    ),
+    (
+        "algorithm = \"nibble-sum\" }",
+        "algorithm = \"nibble-sum\", constant = 256 }",
+        "ESP12.checksum.constant",
+        "256 is over 255",
+    ),
+    (
         "counter = { signal = \"ESP12_AliveCounter\" }",
         "counter = { signal = \"ESP12_AliveCounter\", step = 16 }",
         "ESP12.counter.step",
@@ -446,5 +464,45 @@ fn a_bound_classic_message_over_8_bytes_is_refused() {
     assert!(
         e.contains("wheel_speed_fl") && e.contains("16 bytes") && e.contains("at most 8"),
         "{e}"
+    );
+}
+
+#[test]
+fn the_vehicle_makers_sums_are_declared_with_their_options() {
+    // Honda's nibble sum (8 less the sum, the identifier's nibbles in it) and a Toyota-style
+    // byte sum (identifier, length) on the fixture's messages.
+    let text = OEM_MAP
+        .replace(
+            "algorithm = \"nibble-sum\" }",
+            "algorithm = \"nibble-sum\", constant = 8, include_id = true }",
+        )
+        .replace(
+            "algorithm = \"xor\"",
+            "algorithm = \"byte-sum\", include_id = true, include_length = true, include_counter = true",
+        );
+    let net = oem();
+    let map = oem_map(&text).unwrap();
+    let alg = |name: &str| {
+        map.e2e(net.message_by_name(name).unwrap())
+            .and_then(|s| s.checksum)
+            .map(|c| (c.algorithm, c.covers_counter))
+    };
+    assert_eq!(
+        alg("ESP12").map(|a| a.0),
+        Some(crate::can::e2e::Algorithm::NibbleSum {
+            constant: 8,
+            include_id: true
+        })
+    );
+    assert_eq!(
+        alg("SAS11"),
+        Some((
+            crate::can::e2e::Algorithm::ByteSum {
+                constant: 0,
+                include_id: true,
+                include_length: true
+            },
+            true
+        ))
     );
 }
