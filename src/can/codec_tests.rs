@@ -325,3 +325,65 @@ fn nested_multiplexing_decodes_and_encodes_each_level() {
         .encode(&[f64::NAN, 4.0, f64::NAN, f64::NAN], &mut data)
         .is_err());
 }
+
+/// A J1939 message written without the extended flag (bit 31), as hand-written DBCs and
+/// opendbc's Honda files do, beside one written with it.
+const UNFLAGGED: &str = "BO_ 217056256 EEC1: 8 A\n SG_ EngSpeed : 24|16@1+ (0.125,0) [0|8031.875] \"rpm\" B\n\nBO_ 2365584382 EEC2: 8 A\n SG_ Pedal : 8|8@1+ (0.4,0) [0|100] \"%\" B\n\nBO_ 1024 OTHER: 8 A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" B\n";
+
+#[test]
+fn an_identifier_over_0x7ff_without_the_extended_flag_is_never_cut_to_16_bits() {
+    // The parser's tree cuts 217056256 (0x0CF00400) to 0x0400, the identifier of OTHER: read
+    // so, OTHER's frames would decode as EEC1. Strictly it is an error naming the number and
+    // how an extended identifier is written.
+    let e = net(UNFLAGGED).unwrap_err().to_string();
+    assert!(
+        e.contains("message EEC1")
+            && e.contains("0xCF00400 is over 0x7FF")
+            && e.contains("2364539904"),
+        "{e}"
+    );
+    // Leniently it is the 29-bit identifier it can only be, with a warning.
+    let text = format!("{HEADER}{UNFLAGGED}");
+    let (net, warnings) = Network::parse_lenient(&text, "j1939.dbc").unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    let w = warnings[0].to_string();
+    assert!(
+        w.contains("EEC1")
+            && w.contains("read as the extended identifier 0xCF00400")
+            && w.contains("message kept"),
+        "{w}"
+    );
+    let eec1 = net.message_by_name("EEC1").unwrap();
+    assert_eq!(
+        (net.messages[eec1].id, net.messages[eec1].extended),
+        (0x0CF0_0400, true)
+    );
+    assert_eq!(net.message_index(0x0CF0_0400, true), Some(eec1));
+    assert_eq!(
+        net.message_index(0x400, false),
+        net.message_by_name("OTHER")
+    );
+    let eec2 = net.message_by_name("EEC2").unwrap();
+    assert_eq!(
+        (net.messages[eec2].id, net.messages[eec2].extended),
+        (0x0CFF_F3FE, true)
+    );
+    // Honda's LKAS_HUD_A, 13274: the extended 0x33DA.
+    let honda =
+        format!("{HEADER}BO_ 13274 LKAS_HUD_A: 5 A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" B\n");
+    let (net, w) = Network::parse_lenient(&honda, "honda.dbc").unwrap();
+    assert_eq!(
+        (net.messages[0].id, net.messages[0].extended, w.len()),
+        (0x33DA, true, 1)
+    );
+    // Past 29 bits, with or without the flag, the message is skipped, naming the number.
+    for (id, says) in [("4294967295", "29 bits"), ("536870912", "is over 0x7FF")] {
+        let text = format!("{HEADER}BO_ {id} BIG: 8 A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" B\n");
+        let (net, w) = Network::parse_lenient(&text, "big.dbc").unwrap();
+        assert!(
+            net.messages.is_empty() && w.len() == 1 && w[0].skipped,
+            "{w:?}"
+        );
+        assert!(w[0].to_string().contains(says), "{}", w[0]);
+    }
+}

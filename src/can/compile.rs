@@ -154,17 +154,19 @@ impl Network {
     /// parse, most of a load's cost, twice.
     pub fn parse_both(text: &str, source: &str) -> Result<BothLoads, DbcError> {
         let dbc = syntax(text, source)?;
-        let strict = compile(&dbc, source, false).map(|(n, _)| n);
-        Ok((compile(&dbc, source, true), strict))
+        let strict = compile(&dbc, text, source, false).map(|(n, _)| n);
+        Ok((compile(&dbc, text, source, true), strict))
     }
 }
 
 pub(crate) use super::syntax::syntax;
 
-/// Compile a parsed DBC; `file` names it in errors. With `lenient`, messages that cannot be
-/// compiled are skipped (see the module documentation) and listed in the warnings.
+/// Compile `dbc`, the tree of `text`; `file` names it in errors. With `lenient`, messages
+/// that cannot be compiled are skipped (see the module documentation) and listed in the
+/// warnings.
 pub(crate) fn compile(
     dbc: &Dbc,
+    text: &str,
     file: &str,
     lenient: bool,
 ) -> Result<(Network, Vec<DbcWarning>), DbcError> {
@@ -172,20 +174,25 @@ pub(crate) fn compile(
     let mut warnings = Vec::new();
     let mut messages = Vec::with_capacity(dbc.messages.len());
     let mut skipped = Vec::new();
-    for m in &dbc.messages {
+    // The identifiers as written, where each statement pairs with its message.
+    let raw = super::syntax::raw_message_ids(text);
+    let aligned = raw.len() == dbc.messages.len()
+        && raw
+            .iter()
+            .zip(&dbc.messages)
+            .all(|((n, _), m)| *n == m.name);
+    for (k, m) in dbc.messages.iter().enumerate() {
         if m.name == INDEPENDENT_SIGNALS {
             continue;
         }
-        match compile_message(&ctx, m, lenient) {
+        let written = Written::of(m.id, aligned.then(|| raw[k].1));
+        match compile_message(&ctx, m, written, lenient) {
             Ok((msg, warning)) => {
                 messages.push(msg);
                 warnings.extend(warning);
             }
             Err(error) if lenient => {
-                let (id, extended) = match m.id {
-                    MessageId::Standard(id) => (u32::from(id), false),
-                    MessageId::Extended(id) => (id, true),
-                };
+                let (id, extended) = written.best_guess();
                 skipped.push(SkippedMessage {
                     bus: Bus(0),
                     name: m.name.clone(),
@@ -213,28 +220,86 @@ pub(crate) fn compile(
     Ok((net, warnings))
 }
 
-/// One message; with `lenient`, a classic message over 8 bytes is kept with a warning.
+/// [bit] the extended flag of a DBC identifier.
+const EXTENDED_FLAG: u64 = 1 << 31;
+/// The largest 29-bit identifier.
+const MAX_EXTENDED: u64 = 0x1FFF_FFFF;
+
+/// A message's identifier as the DBC text writes it (bit 31: extended), or as `can-dbc` gave
+/// it where the statement could not be paired with the tree's message.
+#[derive(Clone, Copy)]
+struct Written(u64);
+
+impl Written {
+    fn of(parsed: MessageId, raw: Option<u64>) -> Written {
+        Written(raw.unwrap_or(match parsed {
+            MessageId::Standard(id) => u64::from(id),
+            MessageId::Extended(id) => u64::from(id) | EXTENDED_FLAG,
+        }))
+    }
+
+    /// The identifier and whether it is extended, for a message that could not be compiled.
+    fn best_guess(self) -> (u32, bool) {
+        let id = (self.0 & MAX_EXTENDED) as u32;
+        (id, self.0 & EXTENDED_FLAG != 0 || u64::from(id) > 0x7FF)
+    }
+}
+
+/// The identifier of message `m` written `w`, and whether it is extended. A number over 0x7FF
+/// without the extended flag is a 29-bit identifier written without it (hand-written J1939
+/// DBCs, opendbc's Honda files): an error strictly, leniently read as such with a warning.
+fn identifier(
+    w: Written,
+    lenient: bool,
+    merr: &dyn Fn(String) -> DbcError,
+    warnings: &mut Vec<DbcWarning>,
+) -> Result<(u32, bool), DbcError> {
+    let v = w.0;
+    if v & EXTENDED_FLAG != 0 {
+        let id = v & !EXTENDED_FLAG;
+        return match u32::try_from(id) {
+            Ok(id) if u64::from(id) <= MAX_EXTENDED => Ok((id, true)),
+            _ => Err(merr(format!(
+                "identifier {v}: an extended identifier has 29 bits (below 0x{:X})",
+                EXTENDED_FLAG | (MAX_EXTENDED + 1)
+            ))),
+        };
+    }
+    if v <= 0x7FF {
+        return Ok((v as u32, false));
+    }
+    let flagged = v | EXTENDED_FLAG;
+    let detail = format!(
+        "standard identifier 0x{v:X} is over 0x7FF (an extended one is written with bit 31 set: {flagged})"
+    );
+    if v > MAX_EXTENDED || !lenient {
+        return Err(merr(detail));
+    }
+    warnings.push(DbcWarning {
+        error: merr(format!("{detail}: read as the extended identifier 0x{v:X}")),
+        skipped: false,
+    });
+    Ok((v as u32, true))
+}
+
+/// One message; with `lenient`, a classic message over 8 bytes, and an identifier over 0x7FF
+/// written without the extended flag, are kept with a warning.
 fn compile_message(
     ctx: &Context,
     m: &can_dbc::Message,
+    written: Written,
     lenient: bool,
-) -> Result<(dbc::Message, Option<DbcWarning>), DbcError> {
+) -> Result<(dbc::Message, Vec<DbcWarning>), DbcError> {
     let file = ctx.file;
     let merr = |detail: String| DbcError::Message {
         file: file.to_string(),
         message: m.name.clone(),
         detail,
     };
-    let (id, extended) = match m.id {
-        MessageId::Standard(id) if id <= 0x7FF => (u32::from(id), false),
-        MessageId::Standard(id) => {
-            return Err(merr(format!("standard identifier 0x{id:X} is over 0x7FF")))
-        }
-        MessageId::Extended(id) => (id, true),
-    };
+    let mut warnings = Vec::new();
+    let (id, extended) = identifier(written, lenient, &merr, &mut warnings)?;
     let fd = ctx.is_fd(m.id);
     let len = usize::try_from(m.size).unwrap_or(usize::MAX);
-    let mut warning = None;
     if len > MAX_PAYLOAD {
         return Err(merr(format!(
             "length {} bytes: CAN FD carries at most 64",
@@ -248,7 +313,7 @@ fn compile_message(
         if !lenient {
             return Err(e);
         }
-        warning = Some(DbcWarning {
+        warnings.push(DbcWarning {
             error: e,
             skipped: false,
         });
@@ -287,7 +352,7 @@ fn compile_message(
         ctx.comments_msg.get(&m.id).map(|c| c.to_string()),
         order,
     );
-    Ok((msg, warning))
+    Ok((msg, warnings))
 }
 
 fn number(v: &NumericValue) -> f64 {

@@ -71,7 +71,8 @@ pub enum DbcError {
 pub struct DbcWarning {
     /// What is wrong, naming the file, the message and the signal.
     pub error: DbcError,
-    /// The message was left out (else it was kept, e.g. a classic message over 8 bytes).
+    /// The message was left out (else it was kept: a classic message over 8 bytes, an
+    /// identifier over 0x7FF without the extended flag).
     pub skipped: bool,
 }
 
@@ -80,7 +81,7 @@ impl std::fmt::Display for DbcWarning {
         let what = if self.skipped {
             "message skipped"
         } else {
-            "kept as written"
+            "message kept"
         };
         write!(f, "{} ({what})", self.error)
     }
@@ -412,7 +413,7 @@ impl Network {
         lenient: bool,
     ) -> Result<(Network, Vec<DbcWarning>), DbcError> {
         let dbc = super::compile::syntax(text, source)?;
-        super::compile::compile(&dbc, source, lenient)
+        super::compile::compile(&dbc, text, source, lenient)
     }
 
     /// The network compiled into tvgw (`dbc/tvgw.dbc`), compiled once per process and cloned.
