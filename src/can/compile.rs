@@ -17,6 +17,7 @@ use can_dbc::{
 
 use super::bus::Bus;
 use super::dbc::{self, DbcError, DbcWarning, Network, SkippedMessage};
+use super::message_id::{identifier, raw_message_ids, Written};
 use super::signal::{ByteOrder, Multiplex, Signal, ValueType, MAX_PAYLOAD};
 
 /// Vector's pseudo-message for signals that belong to no message.
@@ -175,7 +176,7 @@ pub(crate) fn compile(
     let mut messages = Vec::with_capacity(dbc.messages.len());
     let mut skipped = Vec::new();
     // The identifiers as written, where each statement pairs with its message.
-    let raw = super::syntax::raw_message_ids(text);
+    let raw = raw_message_ids(text);
     let aligned = raw.len() == dbc.messages.len()
         && raw
             .iter()
@@ -218,68 +219,6 @@ pub(crate) fn compile(
     skipped.append(&mut net.skipped);
     net.skipped = skipped;
     Ok((net, warnings))
-}
-
-/// [bit] the extended flag of a DBC identifier.
-const EXTENDED_FLAG: u64 = 1 << 31;
-/// The largest 29-bit identifier.
-const MAX_EXTENDED: u64 = 0x1FFF_FFFF;
-
-/// A message's identifier as the DBC text writes it (bit 31: extended), or as `can-dbc` gave
-/// it where the statement could not be paired with the tree's message.
-#[derive(Clone, Copy)]
-struct Written(u64);
-
-impl Written {
-    fn of(parsed: MessageId, raw: Option<u64>) -> Written {
-        Written(raw.unwrap_or(match parsed {
-            MessageId::Standard(id) => u64::from(id),
-            MessageId::Extended(id) => u64::from(id) | EXTENDED_FLAG,
-        }))
-    }
-
-    /// The identifier and whether it is extended, for a message that could not be compiled.
-    fn best_guess(self) -> (u32, bool) {
-        let id = (self.0 & MAX_EXTENDED) as u32;
-        (id, self.0 & EXTENDED_FLAG != 0 || u64::from(id) > 0x7FF)
-    }
-}
-
-/// The identifier of message `m` written `w`, and whether it is extended. A number over 0x7FF
-/// without the extended flag is a 29-bit identifier written without it (hand-written J1939
-/// DBCs, opendbc's Honda files): an error strictly, leniently read as such with a warning.
-fn identifier(
-    w: Written,
-    lenient: bool,
-    merr: &dyn Fn(String) -> DbcError,
-    warnings: &mut Vec<DbcWarning>,
-) -> Result<(u32, bool), DbcError> {
-    let v = w.0;
-    if v & EXTENDED_FLAG != 0 {
-        let id = v & !EXTENDED_FLAG;
-        return match u32::try_from(id) {
-            Ok(id) if u64::from(id) <= MAX_EXTENDED => Ok((id, true)),
-            _ => Err(merr(format!(
-                "identifier {v}: an extended identifier has 29 bits (below 0x{:X})",
-                EXTENDED_FLAG | (MAX_EXTENDED + 1)
-            ))),
-        };
-    }
-    if v <= 0x7FF {
-        return Ok((v as u32, false));
-    }
-    let flagged = v | EXTENDED_FLAG;
-    let detail = format!(
-        "standard identifier 0x{v:X} is over 0x7FF (an extended one is written with bit 31 set: {flagged})"
-    );
-    if v > MAX_EXTENDED || !lenient {
-        return Err(merr(detail));
-    }
-    warnings.push(DbcWarning {
-        error: merr(format!("{detail}: read as the extended identifier 0x{v:X}")),
-        skipped: false,
-    });
-    Ok((v as u32, true))
 }
 
 /// One message; with `lenient`, a classic message over 8 bytes, and an identifier over 0x7FF

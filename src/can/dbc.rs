@@ -23,6 +23,7 @@ use std::collections::HashMap;
 use std::sync::OnceLock;
 
 use super::bus::{Access, Bus, BusInfo, MAIN_BUS_NAME};
+pub use super::lenient::{DbcWarning, SkippedMessage};
 use super::signal::{self, ByteOrder, Layout, Multiplex, Signal, ValueType};
 
 /// The vehicle network DBC shipped with tvgw, compiled in.
@@ -64,27 +65,6 @@ pub enum DbcError {
         signal: String,
         detail: String,
     },
-}
-
-/// What the lenient load did with a message it could not use as written.
-#[derive(Debug)]
-pub struct DbcWarning {
-    /// What is wrong, naming the file, the message and the signal.
-    pub error: DbcError,
-    /// The message was left out (else it was kept: a classic message over 8 bytes, an
-    /// identifier over 0x7FF without the extended flag).
-    pub skipped: bool,
-}
-
-impl std::fmt::Display for DbcWarning {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let what = if self.skipped {
-            "message skipped"
-        } else {
-            "message kept"
-        };
-        write!(f, "{} ({what})", self.error)
-    }
 }
 
 /// A frame that cannot be decoded with its message. Carries no strings, so creating one does
@@ -350,21 +330,6 @@ impl Message {
         s.layout.write(&mut data[..self.len], raw);
         true
     }
-}
-
-/// A message of the DBC that the lenient load left out, and why.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SkippedMessage {
-    /// Its bus.
-    pub bus: Bus,
-    /// Its name as the DBC writes it.
-    pub name: String,
-    /// Its identifier as written (possibly out of range: that may be why it was skipped).
-    pub id: u32,
-    /// It is written as an extended identifier.
-    pub extended: bool,
-    /// Why it was skipped (the strict load's error, naming the file and the signal).
-    pub reason: String,
 }
 
 /// Marks an 11-bit identifier without a message.

@@ -6,7 +6,8 @@
 //! * [`bus`]: the buses of a network ([`Bus`], each with its DBC and whether tvgw may send
 //!   on it), several DBCs joined into one [`Network`].
 //! * [`dbc`]: [`Network`] and [`Message`], a DBC compiled into allocation-free decoders and
-//!   encoders; [`signal`] holds the per-signal bit layout and scaling.
+//!   encoders; [`signal`] holds the per-signal bit layout and scaling; [`lenient`]: what a
+//!   lenient load skipped or kept with a fault (a real car's DBC has such messages).
 //! * [`e2e`]: end-to-end protection per message: counters and checksums in one or more
 //!   signals, tvgw's own CRC or one of the built-in algorithms ([`checksum`]).
 //! * [`status`]: the `TVGW_STATUS` contract (STATE values, FAULTS bits).
@@ -25,9 +26,11 @@ pub mod dbc;
 pub mod e2e;
 pub mod fields;
 pub mod frame;
+pub mod lenient;
 pub mod map;
 pub mod map_buses;
 pub mod map_messages;
+mod message_id;
 pub mod qualifier;
 pub mod signal;
 pub mod status;

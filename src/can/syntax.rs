@@ -31,32 +31,6 @@ pub(crate) fn whole(text: &str, file: &str) -> Result<Dbc, DbcError> {
     })
 }
 
-/// Each message statement's identifier as the text writes it, in order, with its name: what
-/// `BO_ ID NAME:` says before `can-dbc` makes it a `MessageId`, which cuts an identifier
-/// without the extended flag (bit 31) to 16 bits (217056256, 0x0CF00400, became 0x0400). Only
-/// statements that start their line are read; the compiler pairs them with the tree's
-/// messages by position and name (`crate::can::compile`).
-pub(crate) fn raw_message_ids(text: &str) -> Vec<(&str, u64)> {
-    let mut out = Vec::new();
-    for line in text.lines() {
-        let Some(rest) = line.trim_start().strip_prefix("BO_") else {
-            continue;
-        };
-        if !rest.starts_with([' ', '\t']) {
-            continue;
-        }
-        let mut words = rest.split_whitespace();
-        let (Some(id), Some(name)) = (words.next(), words.next()) else {
-            continue;
-        };
-        let name = name.split(':').next().unwrap_or(name);
-        if let Ok(id) = id.parse::<u64>() {
-            out.push((name, id));
-        }
-    }
-    out
-}
-
 /// The text with every `CM_` line's quoted string emptied, and those strings in order;
 /// `None` when the text has a string that is not on one line or a `CM_` statement that
 /// does not start its line.
