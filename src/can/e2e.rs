@@ -22,8 +22,8 @@
 //!   the entry of a 16-byte data-ID list the counter selects;
 //! * AUTOSAR E2E Profile 5: CRC-16/CCITT-FALSE over the payload without the 2 CRC bytes, then
 //!   the data ID, low byte first (the CRC's byte order is its DBC signal's);
-//! * `Crc8J1850`: CRC-8/SAE-J1850 over the payload without the CRC byte, no identifier
-//!   (Chrysler's);
+//! * `Crc8J1850`: a CRC-8 with the SAE-J1850 polynomial, its start and final XOR given,
+//!   over the payload without the CRC byte, no identifier (Chrysler's, Rivian's);
 //! * `Xor`, `NibbleSum`, `ByteSum`, `BitCountXor`: the simple checksums of 1 to 8 bits, over
 //!   the payload with the checksum fields, and unless the map says otherwise the counter
 //!   fields, as 0; the two sums may add the identifier (its four bytes, least significant
@@ -110,8 +110,10 @@ pub enum Algorithm {
     Profile2 { data_ids: [u8; 16] },
     /// AUTOSAR E2E Profile 5 with its data ID.
     Profile5 { data_id: u16 },
-    /// CRC-8/SAE-J1850 over the payload alone (no identifier byte: Chrysler's).
-    Crc8J1850,
+    /// A CRC-8 with the SAE-J1850 polynomial (0x1D) from `init`, XOR `xor_out` at the end,
+    /// over the payload alone (no identifier byte): CRC-8/SAE-J1850 itself (0xFF, 0xFF) is
+    /// Chrysler's; Rivian's starts from 0 and ends with a constant per message.
+    Crc8J1850 { init: u8, xor_out: u8 },
     /// XOR of the payload bytes, folded to the field's width.
     Xor,
     /// `constant` less the sum of the payload's nibbles (and with `include_id` the
@@ -136,7 +138,7 @@ impl Algorithm {
     fn crc_bits(&self) -> Option<u32> {
         match self {
             Algorithm::Tvgw
-            | Algorithm::Crc8J1850
+            | Algorithm::Crc8J1850 { .. }
             | Algorithm::Profile1 { .. }
             | Algorithm::Profile2 { .. } => Some(8),
             Algorithm::Profile5 { .. } => Some(16),
@@ -423,9 +425,8 @@ impl Scheme {
                 let reg = crc_over(c, c.start(), data, cs.skip);
                 c.finish(c.step(c.step(reg, lo), hi))
             }
-            Algorithm::Crc8J1850 => {
-                let c = &CRC8_SAE_J1850;
-                c.finish(crc_over(c, c.start(), data, cs.skip))
+            Algorithm::Crc8J1850 { init, xor_out } => {
+                crc_over(&CRC8_SAE_J1850, u16::from(init), data, cs.skip) ^ u16::from(xor_out)
             }
             Algorithm::Xor => u16::from(xor_fold(self.simple_input(cs, msg, data), w)),
             Algorithm::NibbleSum {

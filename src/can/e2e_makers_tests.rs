@@ -1,6 +1,6 @@
 //! Tests of the vehicle makers' simple schemes (`dbc/README.md`, "E2E per message"): Honda's
-//! and PSA's nibble sums, Toyota's, Subaru's and Tesla's byte sums, Chrysler's CRC without the
-//! identifier. Each against checksums known from vehicles where there are some (opendbc's
+//! and PSA's nibble sums, Toyota's, Subaru's and Tesla's byte sums, Chrysler's and Rivian's
+//! CRCs without the identifier. Each against checksums known from vehicles where there are some (opendbc's
 //! tests and comments), and over random payloads against the maker's definition written out
 //! here as opendbc's car ports compute it.
 
@@ -188,12 +188,53 @@ fn chrysler_crc_without_the_identifier_matches_a_known_frame() {
             " SG_ DATA : 7|40@0+ (1,0) [0|0] \"\" A\n SG_ CHECKSUM : 47|8@0+ (1,0) [0|255] \"\" A\n",
         );
         let m = &net.messages[0];
-        let s = scheme(m, None, "CHECKSUM", Algorithm::Crc8J1850, true);
+        let alg = Algorithm::Crc8J1850 {
+            init: 0xFF,
+            xor_out: 0xFF,
+        };
+        let s = scheme(m, None, "CHECKSUM", alg, true);
         let mut d = [0x14, 0x00, 0x00, 0x00, 0x20, 0x00];
         s.protect(m, 0, &mut d).unwrap();
         assert_eq!(d[5], 0xCC, "0x{id:X}");
         assert_eq!(s.verify(m, &d), Ok(None));
         d[5] = 0xCD;
         assert!(s.verify(m, &d).is_err());
+    }
+}
+
+#[test]
+fn rivian_crc_matches_its_definition() {
+    // Rivian (riviancan.py): a CRC-8 with polynomial 0x1D from 0 over every byte after the
+    // checksum (byte 0), XOR a constant per message at the end (ESP_Status 0xB1,
+    // VDM_PropStatus 0x9A); the counter counts modulo 15.
+    let layout = " SG_ CHK : 0|8@1+ (1,0) [0|255] \"\" A\n SG_ CNT : 8|4@1+ (1,0) [0|14] \"\" A\n SG_ DATA : 12|52@1+ (1,0) [0|0] \"\" A\n";
+    let definition = |d: &[u8], xor: u8| -> u8 {
+        let mut crc = 0u8;
+        for &b in d {
+            crc ^= b;
+            for _ in 0..8 {
+                crc = if crc & 0x80 != 0 {
+                    (crc << 1) ^ 0x1D
+                } else {
+                    crc << 1
+                };
+            }
+        }
+        crc ^ xor
+    };
+    for (id, xor) in [(0x208, 0xB1), (0x150, 0x9A)] {
+        let net = message_with_id(id, 8, layout);
+        let m = &net.messages[0];
+        let alg = Algorithm::Crc8J1850 {
+            init: 0,
+            xor_out: xor,
+        };
+        let s = scheme(m, Some(("CNT", 15)), "CHK", alg, true);
+        for (k, mut d) in payloads(24).enumerate() {
+            let c = (k % 15) as u8;
+            s.protect(m, c, &mut d).unwrap();
+            assert_eq!(d[0], definition(&d[1..], xor), "{d:02x?}");
+            assert_eq!(s.verify(m, &d), Ok(Some(c)));
+        }
     }
 }

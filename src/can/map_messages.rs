@@ -60,6 +60,8 @@ struct ChecksumEntry {
     include_counter: Option<bool>,
     include_id: Option<bool>,
     include_length: Option<bool>,
+    init: Option<u32>,
+    xor_out: Option<u32>,
 }
 
 /// The algorithm names of the map, in the order of the documentation.
@@ -144,7 +146,10 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
         "e2e-profile5" => Algorithm::Profile5 {
             data_id: data_id(ctx, c)?,
         },
-        "crc8-j1850" => Algorithm::Crc8J1850,
+        "crc8-j1850" => Algorithm::Crc8J1850 {
+            init: number(ctx, ".checksum.init", c.init.unwrap_or(0xFF), 255)? as u8,
+            xor_out: number(ctx, ".checksum.xor_out", c.xor_out.unwrap_or(0xFF), 255)? as u8,
+        },
         "xor" => Algorithm::Xor,
         "nibble-sum" => Algorithm::NibbleSum {
             constant: constant(ctx, c)?,
@@ -170,6 +175,7 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
     let id = p1 || p2 || matches!(alg, Algorithm::Profile5 { .. });
     let sum = matches!(alg, Algorithm::NibbleSum { .. } | Algorithm::ByteSum { .. });
     let simple = sum || matches!(alg, Algorithm::Xor | Algorithm::BitCountXor { .. });
+    let crc8 = matches!(alg, Algorithm::Crc8J1850 { .. });
     let unused = [
         ("data_id", !id && c.data_id.is_some()),
         ("data_ids", !p2 && c.data_ids.is_some()),
@@ -185,6 +191,8 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
             "include_length",
             !matches!(alg, Algorithm::ByteSum { .. }) && c.include_length.is_some(),
         ),
+        ("init", !crc8 && c.init.is_some()),
+        ("xor_out", !crc8 && c.xor_out.is_some()),
     ];
     match unused.iter().find(|(_, bad)| *bad) {
         Some((name, _)) => Err(ctx.err(

@@ -188,6 +188,12 @@ const BAD: &[(&str, &str, &str, &str)] = &[
         "not used by algorithm \"xor\"",
     ),
     (
+        "algorithm = \"xor\"",
+        "algorithm = \"xor\", xor_out = 0x63",
+        "SAS11.checksum.xor_out",
+        "not used by algorithm \"xor\"",
+    ),
+    (
         "algorithm = \"nibble-sum\" }",
         "algorithm = \"nibble-sum\", constant = 256 }",
         "ESP12.checksum.constant",
