@@ -345,8 +345,16 @@ fn an_identifier_over_0x7ff_without_the_extended_flag_is_never_cut_to_16_bits() 
     // Leniently it is the 29-bit identifier it can only be, with a warning.
     let text = format!("{HEADER}{UNFLAGGED}");
     let (net, warnings) = Network::parse_lenient(&text, "j1939.dbc").unwrap();
-    assert_eq!(warnings.len(), 1, "{warnings:?}");
-    let w = warnings[0].to_string();
+    // The identifier read as extended; and the parser keys EEC1's statements (attributes,
+    // value tables) by 0x400, OTHER's identifier: both are told.
+    assert_eq!(warnings.len(), 3, "{warnings:?}");
+    let told: Vec<String> = warnings.iter().map(|w| w.to_string()).collect();
+    let keyed: Vec<&String> = told.iter().filter(|w| w.contains("keys it")).collect();
+    assert!(
+        keyed.len() == 2 && keyed[0].contains("EEC1") && keyed[0].contains("of message OTHER"),
+        "{keyed:?}"
+    );
+    let w = told.iter().find(|w| w.contains("read as")).unwrap();
     assert!(
         w.contains("EEC1")
             && w.contains("read as the extended identifier 0xCF00400")
@@ -367,6 +375,23 @@ fn an_identifier_over_0x7ff_without_the_extended_flag_is_never_cut_to_16_bits() 
     assert_eq!(
         (net.messages[eec2].id, net.messages[eec2].extended),
         (0x0CFF_F3FE, true)
+    );
+    // Two 29-bit identifiers the parser cuts to the same 16 bits (0x0F00_0400, 0x0CF0_0400):
+    // each kept, with a warning that the DBC's per-identifier statements may be the other's.
+    let twins = format!(
+        "{HEADER}BO_ 251659264 A1: 8 A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" B\n\n{UNFLAGGED}"
+    );
+    let (net, w) = Network::parse_lenient(&twins, "twins.dbc").unwrap();
+    assert_eq!(net.messages.len(), 4);
+    let shared: Vec<String> = w
+        .iter()
+        .map(|w| w.to_string())
+        .filter(|w| w.contains("keys it"))
+        .collect();
+    assert_eq!(shared.len(), 3, "{w:?}");
+    assert!(
+        shared[0].contains("message A1") && shared[0].contains("of message EEC1"),
+        "{shared:?}"
     );
     // Honda's LKAS_HUD_A, 13274: the extended 0x33DA.
     let honda =

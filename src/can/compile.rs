@@ -17,7 +17,7 @@ use can_dbc::{
 
 use super::bus::Bus;
 use super::dbc::{self, DbcError, DbcWarning, Network, SkippedMessage};
-use super::message_id::{identifier, raw_message_ids, Written};
+use super::message_id::{identifier, raw_message_ids, shared_keys, Written};
 use super::signal::{ByteOrder, Multiplex, Signal, ValueType, MAX_PAYLOAD};
 
 /// Vector's pseudo-message for signals that belong to no message.
@@ -182,13 +182,27 @@ pub(crate) fn compile(
             .iter()
             .zip(&dbc.messages)
             .all(|((n, _), m)| *n == m.name);
+    let written: Vec<Written> = (dbc.messages.iter().enumerate())
+        .map(|(k, m)| Written::of(m.id, aligned.then(|| raw[k].1)))
+        .collect();
+    let shared = shared_keys(dbc, &written);
     for (k, m) in dbc.messages.iter().enumerate() {
         if m.name == INDEPENDENT_SIGNALS {
             continue;
         }
-        let written = Written::of(m.id, aligned.then(|| raw[k].1));
+        let written = written[k];
         match compile_message(&ctx, m, written, lenient) {
             Ok((msg, warning)) => {
+                if let Some(other) = shared[k] {
+                    warnings.push(DbcWarning {
+                        error: DbcError::Message {
+                            file: file.to_string(),
+                            message: m.name.clone(),
+                            detail: format!("the DBC parser keys it by the identifier of message {other} too (both cut to 16 bits): its attributes, value tables, signal types and comments may be that message's"),
+                        },
+                        skipped: false,
+                    });
+                }
                 messages.push(msg);
                 warnings.extend(warning);
             }

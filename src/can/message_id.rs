@@ -4,6 +4,8 @@
 //! compiler reads the numbers from the text itself and pairs them with the tree's messages
 //! (`crate::can::compile`).
 
+use std::collections::HashMap;
+
 use can_dbc::MessageId;
 
 use super::dbc::{DbcError, DbcWarning};
@@ -94,4 +96,24 @@ pub(crate) fn identifier(
         skipped: false,
     });
     Ok((v as u32, true))
+}
+
+/// For each message of `dbc` (identifiers `written`, in order), another message whose
+/// identifier `can-dbc` keys alike although the text writes them apart (both cut to the same
+/// 16 bits): the attributes (cycle time, frame format), value tables, signal types and
+/// comments the DBC gives by identifier are looked up by that key, and may be the other's.
+pub(crate) fn shared_keys<'a>(dbc: &'a can_dbc::Dbc, written: &[Written]) -> Vec<Option<&'a str>> {
+    let ms = &dbc.messages;
+    let mut by_key: HashMap<MessageId, Vec<usize>> = HashMap::new();
+    for (i, m) in ms.iter().enumerate() {
+        by_key.entry(m.id).or_default().push(i);
+    }
+    (0..ms.len())
+        .map(|i| {
+            by_key[&ms[i].id]
+                .iter()
+                .find(|&&j| written[j].0 != written[i].0)
+                .map(|&j| ms[j].name.as_str())
+        })
+        .collect()
 }
