@@ -376,8 +376,13 @@ fn an_identifier_over_0x7ff_without_the_extended_flag_is_never_cut_to_16_bits() 
         (net.messages[eec2].id, net.messages[eec2].extended),
         (0x0CFF_F3FE, true)
     );
-    // Two 29-bit identifiers the parser cuts to the same 16 bits (0x0F00_0400, 0x0CF0_0400):
-    // each kept, with a warning that the DBC's per-identifier statements may be the other's.
+}
+
+#[test]
+fn identifiers_cut_alike_honda_s_and_those_past_29_bits() {
+    // Two 29-bit identifiers the parser cuts to the 16 bits of OTHER's (0x0F00_0400,
+    // 0x0CF0_0400, 0x400): each of the three kept, with a warning that the DBC's
+    // per-identifier statements may be another's.
     let twins = format!(
         "{HEADER}BO_ 251659264 A1: 8 A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" B\n\n{UNFLAGGED}"
     );
