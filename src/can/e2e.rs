@@ -24,6 +24,9 @@
 //!   the data ID, low byte first (the CRC's byte order is its DBC signal's);
 //! * `Crc8J1850`: a CRC-8 with the SAE-J1850 polynomial, its start and final XOR given,
 //!   over the payload without the CRC byte, no identifier (Chrysler's, Rivian's);
+//! * `Crc16Ccitt`: a CRC-16 with the CCITT polynomial, its start and final XOR given, over
+//!   the payload without the CRC bytes and optionally the identifier's two low bytes
+//!   (Hyundai's and Kia's CAN FD);
 //! * `Xor`, `NibbleSum`, `ByteSum`, `BitCountXor`: the simple checksums of 1 to 8 bits, over
 //!   the payload with the checksum fields, and unless the map says otherwise the counter
 //!   fields, as 0; the two sums may add the identifier (its four bytes, least significant
@@ -114,6 +117,15 @@ pub enum Algorithm {
     /// over the payload alone (no identifier byte): CRC-8/SAE-J1850 itself (0xFF, 0xFF) is
     /// Chrysler's; Rivian's starts from 0 and ends with a constant per message.
     Crc8J1850 { init: u8, xor_out: u8 },
+    /// A CRC-16 with the CCITT polynomial (0x1021) from `init`, over the payload and, with
+    /// `include_id`, the identifier's low and next byte after it, XOR `xor_out` at the end:
+    /// Hyundai's and Kia's CAN FD messages (from 0, with the identifier, a constant per
+    /// length).
+    Crc16Ccitt {
+        init: u16,
+        xor_out: u16,
+        include_id: bool,
+    },
     /// XOR of the payload bytes, folded to the field's width.
     Xor,
     /// `constant` less the sum of the payload's nibbles (and with `include_id` the
@@ -141,7 +153,7 @@ impl Algorithm {
             | Algorithm::Crc8J1850 { .. }
             | Algorithm::Profile1 { .. }
             | Algorithm::Profile2 { .. } => Some(8),
-            Algorithm::Profile5 { .. } => Some(16),
+            Algorithm::Profile5 { .. } | Algorithm::Crc16Ccitt { .. } => Some(16),
             _ => None,
         }
     }
@@ -424,6 +436,19 @@ impl Scheme {
                 let [lo, hi] = data_id.to_le_bytes();
                 let reg = crc_over(c, c.start(), data, cs.skip);
                 c.finish(c.step(c.step(reg, lo), hi))
+            }
+            Algorithm::Crc16Ccitt {
+                init,
+                xor_out,
+                include_id,
+            } => {
+                let c = &CRC16_CCITT_FALSE;
+                let mut reg = crc_over(c, init, data, cs.skip);
+                if include_id {
+                    let [lo, hi, ..] = msg.id.to_le_bytes();
+                    reg = c.step(c.step(reg, lo), hi);
+                }
+                reg ^ xor_out
             }
             Algorithm::Crc8J1850 { init, xor_out } => {
                 crc_over(&CRC8_SAE_J1850, u16::from(init), data, cs.skip) ^ u16::from(xor_out)

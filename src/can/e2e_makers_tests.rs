@@ -1,6 +1,6 @@
 //! Tests of the vehicle makers' simple schemes (`dbc/README.md`, "E2E per message"): Honda's
 //! and PSA's nibble sums, Toyota's, Subaru's and Tesla's byte sums, Chrysler's and Rivian's
-//! CRCs without the identifier. Each against checksums known from vehicles where there are some (opendbc's
+//! CRCs without the identifier, Hyundai's CAN FD CRC-16 with it. Each against checksums known from vehicles where there are some (opendbc's
 //! tests and comments), and over random payloads against the maker's definition written out
 //! here as opendbc's car ports compute it.
 
@@ -235,6 +235,57 @@ fn rivian_crc_matches_its_definition() {
             s.protect(m, c, &mut d).unwrap();
             assert_eq!(d[0], definition(&d[1..], xor), "{d:02x?}");
             assert_eq!(s.verify(m, &d), Ok(Some(c)));
+        }
+    }
+}
+
+#[test]
+fn hyundai_can_fd_crc16_matches_its_definition() {
+    // Hyundai and Kia CAN FD (hyundaicanfd.py, hkg_can_fd_checksum): CRC-16/XMODEM (0x1021
+    // from 0) over bytes 2.. (the checksum is bytes 0-1, Intel), then the identifier's low
+    // and next byte, XOR a constant per length: 0x5F29 for 8 bytes, 0x9F5B for 32.
+    let definition = |d: &[u8], id: u32, xor: u16| -> u16 {
+        let mut crc = 0u16;
+        for &b in d[2..]
+            .iter()
+            .chain(&[(id & 0xFF) as u8, ((id >> 8) & 0xFF) as u8])
+        {
+            crc ^= u16::from(b) << 8;
+            for _ in 0..8 {
+                crc = if crc & 0x8000 != 0 {
+                    (crc << 1) ^ 0x1021
+                } else {
+                    crc << 1
+                };
+            }
+        }
+        crc ^ xor
+    };
+    for (id, len, xor) in [(0x1A0, 8, 0x5F29), (0x12A, 32, 0x9F5B)] {
+        let layout = format!(
+            " SG_ CHECKSUM : 0|16@1+ (1,0) [0|65535] \"\" A\n SG_ COUNTER : 16|8@1+ (1,0) [0|255] \"\" A\n SG_ DATA : 24|{}@1+ (1,0) [0|0] \"\" A\n",
+            (len * 8 - 24).min(64)
+        );
+        let net = message_with_id(id, len, &layout);
+        let m = &net.messages[0];
+        let alg = Algorithm::Crc16Ccitt {
+            init: 0,
+            xor_out: xor,
+            include_id: true,
+        };
+        let s = scheme(m, Some(("COUNTER", 256)), "CHECKSUM", alg, true);
+        for (k, p) in payloads(25).enumerate() {
+            let mut d = vec![0u8; len];
+            for (i, b) in d.iter_mut().enumerate().skip(2) {
+                *b = p[i % 8] ^ (i as u8);
+            }
+            let c = (k % 256) as u8;
+            s.protect(m, c, &mut d).unwrap();
+            let got = u16::from_le_bytes([d[0], d[1]]);
+            assert_eq!(got, definition(&d, id, xor), "0x{id:X} {d:02x?}");
+            assert_eq!(s.verify(m, &d), Ok(Some(c)));
+            d[len - 1] ^= 0x01;
+            assert!(s.verify(m, &d).is_err());
         }
     }
 }

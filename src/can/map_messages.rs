@@ -65,12 +65,13 @@ struct ChecksumEntry {
 }
 
 /// The algorithm names of the map, in the order of the documentation.
-pub const ALGORITHMS: [&str; 9] = [
+pub const ALGORITHMS: [&str; 10] = [
     "tvgw",
     "e2e-profile1",
     "e2e-profile2",
     "e2e-profile5",
     "crc8-j1850",
+    "crc16-ccitt",
     "xor",
     "nibble-sum",
     "byte-sum",
@@ -146,6 +147,11 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
         "e2e-profile5" => Algorithm::Profile5 {
             data_id: data_id(ctx, c)?,
         },
+        "crc16-ccitt" => Algorithm::Crc16Ccitt {
+            init: number(ctx, ".checksum.init", c.init.unwrap_or(0), 0xFFFF)? as u16,
+            xor_out: number(ctx, ".checksum.xor_out", c.xor_out.unwrap_or(0), 0xFFFF)? as u16,
+            include_id: c.include_id.unwrap_or(false),
+        },
         "crc8-j1850" => Algorithm::Crc8J1850 {
             init: number(ctx, ".checksum.init", c.init.unwrap_or(0xFF), 255)? as u8,
             xor_out: number(ctx, ".checksum.xor_out", c.xor_out.unwrap_or(0xFF), 255)? as u8,
@@ -175,7 +181,8 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
     let id = p1 || p2 || matches!(alg, Algorithm::Profile5 { .. });
     let sum = matches!(alg, Algorithm::NibbleSum { .. } | Algorithm::ByteSum { .. });
     let simple = sum || matches!(alg, Algorithm::Xor | Algorithm::BitCountXor { .. });
-    let crc8 = matches!(alg, Algorithm::Crc8J1850 { .. });
+    let crc16 = matches!(alg, Algorithm::Crc16Ccitt { .. });
+    let crc = crc16 || matches!(alg, Algorithm::Crc8J1850 { .. });
     let unused = [
         ("data_id", !id && c.data_id.is_some()),
         ("data_ids", !p2 && c.data_ids.is_some()),
@@ -186,13 +193,13 @@ fn algorithm(ctx: &Ctx, c: &ChecksumEntry) -> Result<Algorithm, MapError> {
             !sum && !matches!(alg, Algorithm::BitCountXor { .. }) && c.constant.is_some(),
         ),
         ("include_counter", !simple && c.include_counter.is_some()),
-        ("include_id", !sum && c.include_id.is_some()),
+        ("include_id", !sum && !crc16 && c.include_id.is_some()),
         (
             "include_length",
             !matches!(alg, Algorithm::ByteSum { .. }) && c.include_length.is_some(),
         ),
-        ("init", !crc8 && c.init.is_some()),
-        ("xor_out", !crc8 && c.xor_out.is_some()),
+        ("init", !crc && c.init.is_some()),
+        ("xor_out", !crc && c.xor_out.is_some()),
     ];
     match unused.iter().find(|(_, bad)| *bad) {
         Some((name, _)) => Err(ctx.err(

@@ -194,6 +194,12 @@ const BAD: &[(&str, &str, &str, &str)] = &[
         "not used by algorithm \"xor\"",
     ),
     (
+        "algorithm = \"xor\"",
+        "algorithm = \"crc16-ccitt\", xor_out = 0x10000",
+        "SAS11.checksum.xor_out",
+        "65536 is over 65535",
+    ),
+    (
         "algorithm = \"nibble-sum\" }",
         "algorithm = \"nibble-sum\", constant = 256 }",
         "ESP12.checksum.constant",
