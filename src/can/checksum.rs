@@ -12,11 +12,11 @@
 //! The simple checksums of a `width`-bit field (1 to 8 bits):
 //! * [`xor_fold`]: the XOR of the bytes, folded to `width` bits by XOR-ing its `width`-bit
 //!   pieces (for 4 bits: the XOR of every nibble);
-//! * [`nibble_sum_complement`]: the value that makes the sum of every nibble, checksum
-//!   included, a multiple of 2^`width` (for 4 bits: `(16 - sum % 16) % 16`);
-//! * [`bit_count_xor`]: the number of set bits XOR a constant, in `width` bits;
-//! * [`nibble_sum`], [`byte_sum`] and [`sum_in_width`]: the sums of the vehicle makers'
-//!   schemes (`e2e::Algorithm::NibbleSum`, `ByteSum`), constant and identifier added there.
+//! * [`nibble_sum_complement`]: a constant (0: the value that makes the sum of every nibble,
+//!   checksum included, a multiple of 2^`width`; for 4 bits `(16 - sum % 16) % 16`) less the
+//!   sum of every nibble;
+//! * [`byte_sum`]: a constant plus the sum of the bytes;
+//! * [`bit_count_xor`]: the number of set bits XOR a constant, in `width` bits.
 
 /// A CRC of up to 16 bits, not reflected, table-driven (one lookup per byte).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -108,27 +108,21 @@ pub fn xor_fold(bytes: impl IntoIterator<Item = u8>, width: u32) -> u8 {
     folded as u8
 }
 
-/// The sum of the nibbles of `bytes`.
-pub fn nibble_sum(bytes: impl IntoIterator<Item = u8>) -> u32 {
-    bytes
+/// `constant` less the sum of every nibble of `bytes`, in `width` bits (1 to 8). With
+/// `constant` 0 the value that makes the sum of every nibble, checksum included, a multiple
+/// of 2^`width`; Honda's and PSA's schemes start from a constant of their own.
+pub fn nibble_sum_complement(bytes: impl IntoIterator<Item = u8>, constant: u32, width: u32) -> u8 {
+    let sum: u32 = bytes
         .into_iter()
         .map(|b| u32::from(b & 0x0F) + u32::from(b >> 4))
-        .sum()
+        .sum();
+    (constant.wrapping_sub(sum) & mask(width.clamp(1, 8))) as u8
 }
 
-/// The sum of `bytes`.
-pub fn byte_sum(bytes: impl IntoIterator<Item = u8>) -> u32 {
-    bytes.into_iter().map(u32::from).sum()
-}
-
-/// `v` in `width` bits (1 to 8): a sum or a difference taken modulo 2^width.
-pub fn sum_in_width(v: u32, width: u32) -> u8 {
-    (v & mask(width.clamp(1, 8))) as u8
-}
-
-/// The two's complement of the sum of the nibbles of `bytes`, in `width` bits (1 to 8).
-pub fn nibble_sum_complement(bytes: impl IntoIterator<Item = u8>, width: u32) -> u8 {
-    sum_in_width(0u32.wrapping_sub(nibble_sum(bytes)), width)
+/// `constant` plus the sum of `bytes`, in `width` bits (1 to 8).
+pub fn byte_sum(bytes: impl IntoIterator<Item = u8>, constant: u32, width: u32) -> u8 {
+    let sum: u32 = bytes.into_iter().map(u32::from).sum();
+    (constant.wrapping_add(sum) & mask(width.clamp(1, 8))) as u8
 }
 
 /// The number of set bits of `bytes` XOR `constant`, in `width` bits (1 to 8).
@@ -238,13 +232,13 @@ mod tests {
         assert_eq!(xor_fold(CHECK.iter().copied(), 4), 0x2);
         assert_eq!(xor_fold([0xA5, 0x0F], 4), 0xA ^ 0xA);
         // Nibbles of "123456789": 3 * 9 + (1 + ... + 9) = 72; 72 % 16 = 8 -> 8; in 8 bits 184.
-        assert_eq!(nibble_sum_complement(CHECK.iter().copied(), 4), 8);
-        assert_eq!(nibble_sum_complement(CHECK.iter().copied(), 8), 184);
-        assert_eq!(nibble_sum_complement([0x00; 8], 4), 0);
+        assert_eq!(nibble_sum_complement(CHECK.iter().copied(), 0, 4), 8);
+        assert_eq!(nibble_sum_complement(CHECK.iter().copied(), 0, 8), 184);
+        assert_eq!(nibble_sum_complement([0x00; 8], 0, 4), 0);
         // The sum of every nibble including the checksum is a multiple of 16.
         for seed in 0u8..=255 {
             let bytes = [seed, seed.wrapping_mul(3), 0x5A, !seed];
-            let c = nibble_sum_complement(bytes, 4);
+            let c = nibble_sum_complement(bytes, 0, 4);
             let total: u32 = bytes
                 .iter()
                 .map(|b| u32::from(b & 15) + u32::from(b >> 4))

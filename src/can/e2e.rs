@@ -39,7 +39,7 @@
 //! allocates: a scheme is a small `Copy` value and works on the caller's bytes.
 
 use super::checksum::{
-    bit_count_xor, byte_sum, nibble_sum, sum_in_width, xor_fold, Crc, CRC16_CCITT_FALSE, CRC8_H2F,
+    bit_count_xor, byte_sum, nibble_sum_complement, xor_fold, Crc, CRC16_CCITT_FALSE, CRC8_H2F,
     CRC8_SAE_J1850, CRC8_SAE_J1850_ZERO,
 };
 use super::dbc::Message;
@@ -459,8 +459,8 @@ impl Scheme {
                 include_id,
             } => {
                 let id = msg.id.to_le_bytes().into_iter().filter(|_| include_id);
-                let sum = nibble_sum(self.simple_input(cs, msg, data).chain(id));
-                u16::from(sum_in_width(u32::from(constant).wrapping_sub(sum), w))
+                let input = self.simple_input(cs, msg, data).chain(id);
+                u16::from(nibble_sum_complement(input, u32::from(constant), w))
             }
             Algorithm::ByteSum {
                 constant,
@@ -469,11 +469,8 @@ impl Scheme {
             } => {
                 let id = msg.id.to_le_bytes().into_iter().filter(|_| include_id);
                 let len = u32::from(include_length) * data.len() as u32;
-                let sum = byte_sum(self.simple_input(cs, msg, data).chain(id));
-                u16::from(sum_in_width(
-                    u32::from(constant).wrapping_add(sum).wrapping_add(len),
-                    w,
-                ))
+                let input = self.simple_input(cs, msg, data).chain(id);
+                u16::from(byte_sum(input, u32::from(constant) + len, w))
             }
             Algorithm::BitCountXor { constant } => {
                 u16::from(bit_count_xor(self.simple_input(cs, msg, data), constant, w))
