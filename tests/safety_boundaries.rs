@@ -17,7 +17,7 @@
 use tvgw::can::map::sensor_group;
 use tvgw::can::Bus;
 use tvgw::control::Inputs;
-use tvgw::safety::guard::GuardCounters;
+use tvgw::safety::guard::{violation, GuardCounters};
 use tvgw::safety::plausibility::{self, group, Findings};
 use tvgw::safety::rx::{FrameCheck, RxCheck, RxExpect};
 use tvgw::safety::state::{Conditions, StateMachine};
@@ -48,11 +48,15 @@ fn tables() -> Vec<(&'static str, SafetyParams)> {
         wheel_spread_abs_mps: 1.7,
         wheel_spread_rel: 0.11,
         motor_wheel_speed_tol_radps: 3.3,
+        wheel_accel_max_radps2: 1730.0,
         yaw_check_min_speed_mps: 7.1,
         yaw_consistency_tol_radps: 0.27,
         max_torque_nm: 850.0,
         max_torque_rate_nmps: 17_300.0,
         sum_tolerance_nm: 77.0,
+        slip_spread_abs_mps: 0.43,
+        slip_spread_rel: 0.061,
+        slip_hold_s: 0.73,
         lr_diff_min_nm: 310.0,
         lr_diff_per_mps: 150.0,
         lr_diff_max_nm: 2500.0,
@@ -445,6 +449,8 @@ fn consistent(i: &Inputs, p: &SafetyParams, bit: u32) -> bool {
 /// The rim-speed spread may reach `wheel_spread_abs_mps + wheel_spread_rel * |mean|` and no
 /// more: the boundary found on the specification's own arithmetic (spread = max - min of the
 /// rim speeds, mean = their sum / 4), the implementation checked at it and a tick beyond.
+/// The motor speeds are out of range, so that none confirms its wheel (with every motor
+/// confirming, a spread is slip: `plausibility`).
 #[test]
 fn wheel_spread_limit() {
     for (name, p) in tables() {
@@ -460,7 +466,11 @@ fn wheel_spread_limit() {
             let at = flip(0.0, 100.0, spec);
             let what = format!("{name}: spread at mean {mean} within the limit");
             boundary(&what, at, [true, true, false], |d| {
-                consistent(&wheels(mean, d), &p, group::WHEEL_SPEED)
+                let i = Inputs {
+                    motor_speed_radps: [f64::NAN; 4],
+                    ..wheels(mean, d)
+                };
+                consistent(&i, &p, group::WHEEL_SPEED)
             });
         }
     }
@@ -586,6 +596,115 @@ fn output_guard_limits() {
             boundary(&what, step, [true, true, false], |d| {
                 sent(&g, [d; 4], 4.0 * d, 0.0, dt) == [d; 4]
             });
+        }
+    }
+}
+
+/// The guard's traction test: the wheels slip once their rim speeds spread by more than
+/// `slip_spread_abs_mps + slip_spread_rel * |mean|`, on the specification's own arithmetic,
+/// a tick either side; never with a speed that is not finite.
+#[test]
+fn wheels_slip_limit() {
+    for (name, p) in tables() {
+        for mean in [-12.0, 0.0, 3.0, 17.25, 40.0] {
+            let rim = |d: f64| {
+                [
+                    mean + 0.75 * d,
+                    mean - 0.25 * d,
+                    mean - 0.25 * d,
+                    mean - 0.25 * d,
+                ]
+            };
+            let spec = |d: f64| {
+                let r = rim(d);
+                let spread = r.iter().copied().fold(f64::MIN, f64::max)
+                    - r.iter().copied().fold(f64::MAX, f64::min);
+                let m = r.iter().sum::<f64>() / 4.0;
+                spread <= p.slip_spread_abs_mps + p.slip_spread_rel * m.abs()
+            };
+            let at = flip(0.0, 100.0, spec);
+            boundary(
+                &format!("{name}: slip spread at mean {mean}"),
+                at,
+                [true, true, false],
+                |d| !p.wheels_slip(&rim(d)),
+            );
+        }
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(!p.wheels_slip(&[0.0, 0.0, 50.0, bad]), "{name}: {bad}");
+        }
+    }
+}
+
+/// While the wheels slip, and for `slip_hold_s` after, the guard lets a sum anywhere between
+/// zero and the driver request through (drive and braking), shifts one beyond the request or
+/// of the other sign onto the nearer end, a tick past the tolerance; without slip it shifts
+/// any sum more than the tolerance off onto the request, as before.
+#[test]
+fn output_guard_sum_while_the_wheels_slip() {
+    for (name, p) in tables() {
+        let tol = p.sum_tolerance_nm;
+        for target in [1200.0, -1200.0] {
+            let g = guard_at(&p, [target / 4.0; 4], 0.0);
+            let apply = |g: &Guard, sum: f64, slipping: bool| {
+                let mut g = g.clone();
+                let r = g.apply_slipping([sum / 4.0; 4], target, 0.0, 0.02, slipping);
+                (
+                    r.torque_nm.iter().sum::<f64>(),
+                    r.violations & violation::SUM != 0,
+                )
+            };
+            // Anywhere between zero and the request: through as it is.
+            for share in [0.0, 0.3, 1.0] {
+                let (s, v) = apply(&g, share * target, true);
+                assert!(
+                    !v && (s - share * target).abs() < 1e-9,
+                    "{name}: {target} x{share}"
+                );
+            }
+            // Past either end by the tolerance: through; a tick more: onto that end.
+            for end in [0.0, target] {
+                let out = if end == 0.0 {
+                    -target.signum()
+                } else {
+                    target.signum()
+                };
+                let (s, v) = apply(&g, end + out * tol * (1.0 - 1e-9), true);
+                assert!(!v, "{name}: {target}: inside the tolerance of {end}: {s}");
+                let (s, v) = apply(&g, end + out * tol * (1.0 + 1e-3), true);
+                assert!(
+                    v && (s - end).abs() < 1e-6,
+                    "{name}: {target}: past {end}: {s}"
+                );
+            }
+            // Without slip, a sum short of the request by more than the tolerance is put
+            // back on it.
+            let (s, v) = apply(&g, 0.3 * target, false);
+            assert!(
+                v && (s - target).abs() < 1e-6,
+                "{name}: {target}: no slip: {s}"
+            );
+            // The hold: after the last slipping cycle, `slip_hold_s` more of it.
+            let mut h = g.clone();
+            h.apply_slipping([0.0; 4], target, 0.0, 0.02, true);
+            let short = [0.3 * target / 4.0; 4];
+            let dt = p.slip_hold_s / 8.0;
+            for k in 1..=8 {
+                let r = h
+                    .clone()
+                    .apply_slipping(short, target, 0.0, dt * k as f64, false);
+                assert_eq!(
+                    r.violations & violation::SUM,
+                    0,
+                    "{name}: {target}: {k}/8 of the hold"
+                );
+            }
+            let r = h.apply_slipping(short, target, 0.0, p.slip_hold_s * 1.001, false);
+            assert_ne!(
+                r.violations & violation::SUM,
+                0,
+                "{name}: {target}: past the hold"
+            );
         }
     }
 }

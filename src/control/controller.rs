@@ -95,7 +95,7 @@ impl Controller {
             params: params.clone(),
             weights: Weights::new(params.error_weight, params.effort_weight),
             estimator: Estimator::new(geom, params),
-            output: OutputStage::new(MotorLimits::new(vehicle)),
+            output: OutputStage::new(MotorLimits::new(vehicle), mode != Mode::Off),
             df_prev: Vector4::zeros(),
             prediction: Prediction::default(),
             system: BlockTridiagonal::default(),
@@ -282,9 +282,11 @@ impl Controller {
             let limit = SlipLimit {
                 slip: self.params.slip_limit,
                 gain_nm: self.params.slip_torque_gain_nm,
+                onset_share: self.params.slip_onset_share,
+                release_nmps: self.params.slip_release_nmps,
             };
             self.output
-                .limit_slip(&limit, &est.wheel_slip, &inputs.motor_torque_nm);
+                .limit_slip(&limit, &est.wheel_slip, &inputs.motor_torque_nm, dt);
         }
         self.finish(
             &target,

@@ -12,8 +12,22 @@
 //!    accumulated command (anti-windup: it never runs beyond what the motors and tires can
 //!    do);
 //! 2. the rate limit around the previous request, inside the motor limits (which win where
-//!    the box would be empty; the slip bounds do not narrow this stage, so a cut wheel
-//!    follows its accumulated command at the rate limit). The result is the request sent.
+//!    the box would be empty). While the driver asks for drive, a spinning wheel's request
+//!    comes down to its slip bound at the rate limit, and while the driver brakes, a locking
+//!    wheel's the same way; otherwise (coasting: the yaw moment's torques either way) the
+//!    slip bounds do not narrow this stage and a cut wheel follows its accumulated command
+//!    at the rate limit. The result is the request sent.
+//!
+//! **Traction** (beyond the paper). Where the boxes cannot reach the driver's sum (a
+//! split-friction launch: the low side's wheels held at what they carry, the high side's at
+//! the motors' limit), the yaw-controlled modes keep the left-right split the target asks
+//! for and let the sum fall short, instead of sending every wheel to the end of its box,
+//! which turned the car towards the high side as much as the passive car
+//! ([`project_sum_keeping_split`]). While the sum is out of reach, a wheel that begins to
+//! slip is also held below what it had then (`slip_onset_share` of it), the hold rising at
+//! `slip_release_nmps`: without that memory the request went back to the motors' limit as
+//! soon as the slip had gone, and the four torques swung between zero and 1000 Nm at 5-10 Hz.
+//! The passive car (`Mode::Off`) keeps the even split's saturation.
 //!
 //! Keeping the accumulator ahead of the rate limiter lets `reset` put it back on the driver's
 //! even split while the request still moves there at the rate limit.
@@ -72,6 +86,16 @@ pub struct OutputStage {
     /// [Nm] the slip limiter's bounds for the next `apply` (infinite: none).
     slip_lo: [f64; 4],
     slip_hi: [f64; 4],
+    /// [Nm] the traction hold per wheel, below (above, braking) which a wheel that slipped
+    /// is kept while the driver's sum is out of reach (infinite: none).
+    hold_lo: [f64; 4],
+    hold_hi: [f64; 4],
+    /// Each wheel's slip was past the limit in the last call of `limit_slip`.
+    slipped: [bool; 4],
+    /// The last request could not reach the driver's sum.
+    sum_unmet: bool,
+    /// Keep the target's left-right split where the sum is out of reach (the yaw modes).
+    keep_split: bool,
 }
 
 /// The wheel-slip limiter's settings (beyond the paper: in-wheel motors can spin a lightly
@@ -82,6 +106,11 @@ pub struct SlipLimit {
     pub slip: f64,
     /// [Nm] torque cut per unit of slip beyond `slip`, from the wheel's reported torque.
     pub gain_nm: f64,
+    /// [-] while the driver's sum is out of reach: the share of its reported torque a wheel
+    /// is held below when it begins to slip.
+    pub onset_share: f64,
+    /// [Nm/s] how fast that hold rises while the wheel does not slip.
+    pub release_nmps: f64,
 }
 
 /// The least-squares move of `target` into the boxes `[lo, hi]` whose sum is `sum`:
@@ -127,15 +156,58 @@ pub fn project_sum(target: &[f64; 4], lo: &[f64; 4], hi: &[f64; 4], sum: f64) ->
     (*hi, false)
 }
 
+/// [`project_sum`] where the boxes reach `sum`; where they do not, the sum nearest to it
+/// with the target's left-right split (FL + RL - FR - RR, clamped to what the boxes allow),
+/// each side then moved into its boxes onto its share. Returns the request and whether `sum`
+/// was reachable.
+pub fn project_sum_keeping_split(
+    target: &[f64; 4],
+    lo: &[f64; 4],
+    hi: &[f64; 4],
+    sum: f64,
+) -> ([f64; 4], bool) {
+    let (sum_lo, sum_hi) = (lo.iter().sum::<f64>(), hi.iter().sum::<f64>());
+    if (sum_lo..=sum_hi).contains(&sum) {
+        return project_sum(target, lo, hi, sum);
+    }
+    let (l_lo, l_hi) = (lo[0] + lo[2], hi[0] + hi[2]);
+    let (r_lo, r_hi) = (lo[1] + lo[3], hi[1] + hi[3]);
+    let d = (target[0] + target[2] - target[1] - target[3]).clamp(l_lo - r_hi, l_hi - r_lo);
+    // The side sums with L - R = d, as far towards `sum` as the boxes allow.
+    let left = if sum > sum_hi {
+        l_hi.min(r_hi + d)
+    } else {
+        l_lo.max(r_lo + d)
+    };
+    let side = |a: usize, b: usize, s: f64| {
+        let (p, _) = project_sum(
+            &[target[a], target[b], 0.0, 0.0],
+            &[lo[a], lo[b], 0.0, 0.0],
+            &[hi[a], hi[b], 0.0, 0.0],
+            s,
+        );
+        (p[0], p[1])
+    };
+    let (fl, rl) = side(0, 2, left);
+    let (fr, rr) = side(1, 3, left - d);
+    ([fl, fr, rl, rr], false)
+}
+
 impl OutputStage {
-    /// An output stage whose accumulator starts at zero torque.
-    pub fn new(limits: MotorLimits) -> Self {
+    /// An output stage whose accumulator starts at zero torque; `keep_split` for the yaw
+    /// modes ([`project_sum_keeping_split`]), not for the passive car.
+    pub fn new(limits: MotorLimits, keep_split: bool) -> Self {
         Self {
             limits,
             accumulator: [0.0; 4],
             command: [0.0; 4],
             slip_lo: [f64::NEG_INFINITY; 4],
             slip_hi: [f64::INFINITY; 4],
+            hold_lo: [f64::NEG_INFINITY; 4],
+            hold_hi: [f64::INFINITY; 4],
+            slipped: [false; 4],
+            sum_unmet: false,
+            keep_split,
         }
     }
 
@@ -143,8 +215,18 @@ impl OutputStage {
     /// `slip` [-] and reported torque `torque_nm` [Nm]: a wheel spinning under drive (slip
     /// above the limit) may be asked at most its reported torque less `gain` per unit of the
     /// excess, and never less than zero on that account; a wheel locking under braking, the
-    /// mirror image. The sum stays the driver's where the other wheels can take it.
-    pub fn limit_slip(&mut self, limit: &SlipLimit, slip: &[f64; 4], torque_nm: &[f64; 4]) {
+    /// mirror image. The sum stays the driver's where the other wheels can take it. While
+    /// the last request could not reach it, the traction hold applies too (set when a wheel
+    /// begins to slip, rising at `release_nmps` over the cycle `dt` [s] while it does not).
+    pub fn limit_slip(
+        &mut self,
+        limit: &SlipLimit,
+        slip: &[f64; 4],
+        torque_nm: &[f64; 4],
+        dt: f64,
+    ) {
+        let release = limit.release_nmps * dt;
+        let max = self.limits.max_torque_nm;
         for i in 0..4 {
             self.slip_lo[i] = f64::NEG_INFINITY;
             self.slip_hi[i] = f64::INFINITY;
@@ -152,10 +234,32 @@ impl OutputStage {
             if !(s.is_finite() && t.is_finite()) {
                 continue;
             }
+            let onset = !self.slipped[i];
+            self.slipped[i] = s.abs() > limit.slip;
             if s > limit.slip {
+                if onset {
+                    self.hold_hi[i] = self.hold_hi[i].min(limit.onset_share * t.max(0.0));
+                }
                 self.slip_hi[i] = (t - limit.gain_nm * (s - limit.slip)).max(0.0);
             } else if s < -limit.slip {
+                if onset {
+                    self.hold_lo[i] = self.hold_lo[i].max(limit.onset_share * t.min(0.0));
+                }
                 self.slip_lo[i] = (t + limit.gain_nm * (-s - limit.slip)).min(0.0);
+            } else {
+                // No slip: the hold rises, and past the motor's limit it is gone.
+                self.hold_hi[i] += release;
+                self.hold_lo[i] -= release;
+                if self.hold_hi[i] > max {
+                    self.hold_hi[i] = f64::INFINITY;
+                }
+                if self.hold_lo[i] < -max {
+                    self.hold_lo[i] = f64::NEG_INFINITY;
+                }
+            }
+            if self.sum_unmet {
+                self.slip_hi[i] = self.slip_hi[i].min(self.hold_hi[i]);
+                self.slip_lo[i] = self.slip_lo[i].max(self.hold_lo[i]);
             }
         }
     }
@@ -215,9 +319,23 @@ impl OutputStage {
             let prev = self.command[i];
             lo[i] = (-bound).max((prev - step).min(bound));
             hi[i] = bound.min((prev + step).max(-bound));
+            // Under drive a spinning wheel's request comes down to its slip bound at the
+            // rate limit (meeting the sum would push it back up when the others are at
+            // their limit); under braking a locking wheel's, the same.
+            if driver_nm > 0.0 {
+                hi[i] = hi[i].min(self.slip_hi[i].max(lo[i]));
+            } else if driver_nm < 0.0 {
+                lo[i] = lo[i].max(self.slip_lo[i].min(hi[i]));
+            }
         }
-        let (acc, _) = project_sum(target, &hard_lo, &hard_hi, driver_nm);
-        let (t, reachable) = project_sum(&acc, &lo, &hi, driver_nm);
+        let project = if self.keep_split {
+            project_sum_keeping_split
+        } else {
+            project_sum
+        };
+        let (acc, _) = project(target, &hard_lo, &hard_hi, driver_nm);
+        let (t, reachable) = project(&acc, &lo, &hi, driver_nm);
+        self.sum_unmet = !reachable;
         // Limited: the result is not target shifted equally.
         let shift = (driver_nm - target.iter().sum::<f64>()) / 4.0;
         let limited = (0..4).any(|i| (t[i] - (target[i] + shift)).abs() > 1e-6);
@@ -236,109 +354,4 @@ impl OutputStage {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn stage() -> OutputStage {
-        OutputStage::new(MotorLimits::new(&VehicleParams::default()))
-    }
-
-    #[test]
-    fn power_limit_by_hand() {
-        let l = MotorLimits::new(&VehicleParams::default());
-        // 75 kW at 100 rad/s -> 750 Nm; at 50 rad/s the 1000 Nm torque limit holds.
-        assert!((l.torque_bound(100.0) - 750.0).abs() < 1e-12);
-        assert_eq!(l.torque_bound(-50.0), 1000.0);
-    }
-
-    #[test]
-    fn free_projection_is_an_equal_shift() {
-        let (t, ok) = project_sum(
-            &[100.0, -100.0, 50.0, 0.0],
-            &[-1000.0; 4],
-            &[1000.0; 4],
-            450.0,
-        );
-        // sum 50 -> 450: +100 each.
-        assert!(ok);
-        let expect = [200.0, 0.0, 150.0, 100.0];
-        for i in 0..4 {
-            assert!((t[i] - expect[i]).abs() < 1e-9, "{t:?}");
-        }
-    }
-
-    #[test]
-    fn projection_redistributes_around_a_saturated_wheel() {
-        // FL wants 950 + shift but its box ends at 1000: the others take the rest.
-        let (t, ok) = project_sum(&[950.0, 0.0, 0.0, 0.0], &[-1000.0; 4], &[1000.0; 4], 1350.0);
-        assert!(ok);
-        assert_eq!(t[0], 1000.0);
-        for x in &t[1..] {
-            assert!((x - 350.0 / 3.0).abs() < 1e-9, "{t:?}");
-        }
-        assert!((t.iter().sum::<f64>() - 1350.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn unreachable_sum_saturates_every_wheel() {
-        let (t, ok) = project_sum(&[0.0; 4], &[-1000.0; 4], &[1000.0; 4], 5000.0);
-        assert!(!ok);
-        assert_eq!(t, [1000.0; 4]);
-    }
-
-    #[test]
-    fn rate_limit_and_fault() {
-        let mut s = stage();
-        // 20 kNm/s over 5 ms: 100 Nm per cycle from zero.
-        let (t, r) = s.apply(&[1000.0; 4], 4000.0, &[0.0; 4], &[false; 4], 0.005);
-        assert_eq!(t, [100.0; 4]);
-        assert!(r.sum_unmet && r.limited);
-        // A faulted motor gets zero at once, whatever the rate limit.
-        let (t, _) = s.apply(
-            &[100.0; 4],
-            400.0,
-            &[0.0; 4],
-            &[true, false, false, false],
-            0.005,
-        );
-        assert_eq!(t[0], 0.0);
-        assert!((t[1..].iter().sum::<f64>() - 400.0).abs() < 1e-9, "{t:?}");
-    }
-
-    #[test]
-    fn hard_limit_beats_the_rate_limit() {
-        let mut s = stage();
-        s.set_command([1000.0; 4]);
-        // At 150 rad/s the power limit is 500 Nm: drop there at once.
-        let (t, _) = s.apply(&[1000.0; 4], 4000.0, &[150.0; 4], &[false; 4], 0.005);
-        for x in t {
-            assert!((x - 500.0).abs() < 1e-9);
-        }
-    }
-
-    #[test]
-    fn a_spinning_wheel_gives_its_torque_to_the_others_at_the_rate_limit() {
-        let mut s = stage();
-        s.set_command([300.0; 4]);
-        let limit = SlipLimit {
-            slip: 0.2,
-            gain_nm: 5000.0,
-        };
-        // RL spins at 0.3 slip while it reports 300 Nm: at most 300 - 5000 * 0.1 = -200,
-        // so no more than zero (the limiter only takes drive torque away).
-        s.limit_slip(&limit, &[0.0, 0.05, 0.3, -0.1], &[300.0; 4]);
-        let (t, _) = s.apply(&[300.0; 4], 1200.0, &[50.0; 4], &[false; 4], 0.005);
-        // The accumulated command moves at once; the request follows at 100 Nm per cycle.
-        assert_eq!(s.accumulator()[2], 0.0);
-        assert!((t[2] - 200.0).abs() < 1e-9, "{t:?}");
-        assert!((t.iter().sum::<f64>() - 1200.0).abs() < 1e-9, "{t:?}");
-        // The bounds last one cycle: without a new call the wheel is free again.
-        let (t, _) = s.apply(&[300.0; 4], 1200.0, &[50.0; 4], &[false; 4], 0.005);
-        assert!((t[2] - 300.0).abs() < 1e-9, "{t:?}");
-        // A locking wheel under braking is held from below the same way.
-        s.set_command([-300.0; 4]);
-        s.limit_slip(&limit, &[-0.3, 0.0, 0.0, 0.0], &[-300.0; 4]);
-        s.apply(&[-300.0; 4], -1200.0, &[50.0; 4], &[false; 4], 0.005);
-        assert_eq!(s.accumulator()[0], 0.0);
-    }
-}
+mod tests;

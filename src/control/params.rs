@@ -108,15 +108,22 @@ pub struct ControllerParams {
     /// wheel spins up. The limiter cuts that wheel's torque and moves it to the others.
     /// Default on.
     pub slip_control: bool,
-    /// [-] longitudinal slip beyond which the limiter cuts a wheel's torque. Default 0.2,
-    /// past the tire's peak slip: it stops a wheel running away (on mu 0.5 at the lane-change
-    /// limit a wheel reached 1.27 without it, 0.31 with it) and leaves the default's figures
-    /// of the tuning study on mu 0.75 as they were; 0.1 also cut the slips of those runs and
-    /// moved them (RMS error 1.50 to 1.60 deg/s, and no longer stable to 45 km/h).
+    /// [-] longitudinal slip beyond which the limiter cuts a wheel's torque. Default 0.08
+    /// (it was 0.2, past the tire's peak slip, when it was introduced: it stops a wheel
+    /// running away, on mu 0.5 at the lane-change limit a wheel reached 1.27 without it,
+    /// 0.31 with it; 0.08 keeps two wheels slipping opposite ways inside the wheel-speed
+    /// cross-check).
     pub slip_limit: f64,
     /// [Nm] the cut per unit of slip beyond `slip_limit`, from the wheel's reported torque.
-    /// Default 5000 (at 0.3 slip, 500 Nm below what the wheel is given).
+    /// Default 10000 (at 0.13 slip, 500 Nm below what the wheel is given).
     pub slip_torque_gain_nm: f64,
+    /// [-] traction (`control::output`): while the driver's sum is out of reach, a wheel that
+    /// begins to slip is held below this share of the torque it had then. Default 0.8.
+    pub slip_onset_share: f64,
+    /// [Nm/s] how fast that hold rises while the wheel does not slip (gone past the motor's
+    /// limit). Default 300: on the split-friction launch 1000 gave 13.1 m/s after 4 s, 300
+    /// 14.4 (the passive car 15.9, turned 14 deg off its heading).
+    pub slip_release_nmps: f64,
     /// Beyond the paper: the stability envelope on the yaw-rate reference (yaw-control modes;
     /// `control::envelope`, docs/stability.md): r_d is held inside the band
     /// |beta' + c1 beta| <= c1 beta_max of the phase plane, measured from the sensors, so that
@@ -213,6 +220,8 @@ impl Default for ControllerParams {
             slip_control: true,
             slip_limit: 0.08,
             slip_torque_gain_nm: 10_000.0,
+            slip_onset_share: 0.8,
+            slip_release_nmps: 300.0,
             envelope: true,
             envelope_beta_rate_radps: 12f64.to_radians(),
             envelope_beta_margin_rad: 1f64.to_radians(),
@@ -405,6 +414,7 @@ impl ControllerParams {
             ),
             ("controller.slip_limit", self.slip_limit),
             ("controller.slip_torque_gain_nm", self.slip_torque_gain_nm),
+            ("controller.slip_release_nmps", self.slip_release_nmps),
             (
                 "controller.envelope_beta_rate_radps",
                 self.envelope_beta_rate_radps,
@@ -434,6 +444,13 @@ impl ControllerParams {
         ];
         for (field, value) in positive {
             require_positive(field, value)?;
+        }
+        if !(0.0..=1.0).contains(&self.slip_onset_share) {
+            return Err(ParamError {
+                field: "controller.slip_onset_share".into(),
+                value: self.slip_onset_share,
+                reason: "must be a number from 0 to 1",
+            });
         }
         Ok(())
     }

@@ -52,7 +52,7 @@ pub use trigger::{
 };
 pub use tx::{TxFrames, MAX_TX_FRAMES};
 
-use correction::Correction;
+use correction::{Correction, Proposal};
 use rx::RxStore;
 use trigger::Schedule;
 use tx::{Sent, TxSide};
@@ -64,7 +64,8 @@ use crate::can::{CanFrame, Network};
 use crate::control::{Controller, ControllerParams, Inputs, Mode, Outputs};
 use crate::safety::plausibility::WheelHistory;
 use crate::safety::{
-    plausibility, Findings, Guard, SafetyParams, State, Supervisor, SupervisorInput, TxWhitelist,
+    plausibility, Findings, Guard, GuardReport, SafetyParams, State, Supervisor, SupervisorInput,
+    TxWhitelist, Verdict,
 };
 use crate::vehicle::{ParamError, VehicleParams};
 
@@ -275,8 +276,10 @@ impl Gateway {
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
         let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
+        let max_step = self.safety.wheel_accel_max_radps2 * dt_s;
+        let physical = (self.wheel_history).steps_within(&inputs.wheel_speed_radps, max_step);
         self.wheel_history.push(&inputs.wheel_speed_radps);
-        let findings = self.findings(&inputs, &band);
+        let findings = self.findings(&inputs, &band, physical);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {
             dt_s,
@@ -305,14 +308,7 @@ impl Gateway {
 
         let proposal = self.correction.step(&verdict, &inputs);
         self.counters.controller_nonfinite += u64::from(proposal.controller_failed);
-        let speed_mps = if verdict.trusts(sensor_group::WHEEL_SPEEDS) {
-            inputs.wheel_speed_radps.iter().sum::<f64>() / 4.0 * self.wheel_radius_m
-        } else {
-            0.0
-        };
-        let guarded = self
-            .guard
-            .apply(proposal.torque_nm, proposal.sum_target_nm, speed_mps, dt_s);
+        let guarded = self.guard_step(&proposal, &verdict, &inputs, dt_s);
         self.counters.guard = *self.guard.counters();
         verdict.add_output(&guarded, proposal.controller_failed);
         let outputs = self
@@ -339,6 +335,19 @@ impl Gateway {
             trigger,
             set_spread_wide,
         }
+    }
+
+    /// The guard's step on the proposal, with the vehicle speed and whether the wheels slip
+    /// from the wheel speeds while they are trusted (else zero and no).
+    fn guard_step(&mut self, p: &Proposal, v: &Verdict, inputs: &Inputs, dt_s: f64) -> GuardReport {
+        let rim = inputs.wheel_speed_radps.map(|w| w * self.wheel_radius_m);
+        let (speed_mps, slipping) = if v.trusts(sensor_group::WHEEL_SPEEDS) {
+            (rim.iter().sum::<f64>() / 4.0, self.safety.wheels_slip(&rim))
+        } else {
+            (0.0, false)
+        };
+        self.guard
+            .apply_slipping(p.torque_nm, p.sum_target_nm, speed_mps, dt_s, slipping)
     }
 
     /// Whether the cycle about to run by `trigger` is one the data trigger could not run, its
@@ -392,9 +401,10 @@ impl Gateway {
 
     /// The range and cross-check findings on this cycle's `inputs`, the range findings on
     /// the values of valid messages only; `band` is the wheel speeds' recent band.
-    fn findings(&self, inputs: &Inputs, band: &[[f64; 2]; 4]) -> Findings {
+    fn findings(&self, inputs: &Inputs, band: &[[f64; 2]; 4], physical: bool) -> Findings {
         let invalid = self.rx.invalid_inputs(&self.network);
-        plausibility::check_aged(inputs, &self.safety, self.wheel_radius_m, band, invalid)
+        let r = self.wheel_radius_m;
+        plausibility::check_aged(inputs, &self.safety, r, band, invalid, physical)
     }
 
     /// [s] time since the last cycle (the difference of the two times in seconds); the

@@ -8,7 +8,13 @@
 //!
 //! 1. non-finite proposal -> the even split of the sum target;
 //! 2. sum: shift all four equally onto the sum target (the driver request clamped to what
-//!    four motors can give) when they are more than `sum_tolerance_nm` off;
+//!    four motors can give) when they are more than `sum_tolerance_nm` off. While the guard
+//!    finds the wheels slipping ([`SafetyParams::wheels_slip`], from the wheel speeds
+//!    alone), and for `slip_hold_s` after, the sum may lie anywhere between zero and the
+//!    target (shifted onto the nearer end when it is outside): a wheel that spins under drive, or locks under braking, puts
+//!    no more on the road however much it is given, so what the controller's slip limiter
+//!    takes back is let through. The guard never lets more than the driver's request, or
+//!    the opposite sign, through;
 //! 3. left/right: move torque from the stronger side to the weaker until |L - R| is within
 //!    `lr_diff_limit_nm(speed)` (the sum is kept);
 //! 4. per-motor clamp to `max_torque_nm`;
@@ -18,8 +24,8 @@
 //!
 //! Guarantees (tested with arbitrary proposals): finite, |T| <= max, |dT| <= rate * dt always;
 //! |L - R| within the larger of this and the last cycle's limit; the sum within tolerance
-//! whenever the rate limit did not bind (a driver step faster than the motors' rate is
-//! followed at the rate limit) and no motor saturates.
+//! (of its interval, while the wheels slip) whenever the rate limit did not bind (a driver
+//! step faster than the motors' rate is followed at the rate limit) and no motor saturates.
 //!
 //! [`TxWhitelist`] holds the (ID, length) pairs we may send; anything else is not sent.
 
@@ -115,6 +121,8 @@ impl GuardReport {
 pub struct Guard {
     lim: SafetyParams,
     last: [f64; 4],
+    /// [s] since the wheels last slipped ([`SafetyParams::wheels_slip`]).
+    since_slip_s: f64,
     counters: GuardCounters,
 }
 
@@ -133,6 +141,7 @@ impl Guard {
         Self {
             lim: lim.clone(),
             last: [0.0; 4],
+            since_slip_s: f64::INFINITY,
             counters: GuardCounters::default(),
         }
     }
@@ -162,6 +171,20 @@ impl Guard {
         speed_mps: f64,
         dt_s: f64,
     ) -> GuardReport {
+        self.apply_slipping(proposed, sum_target_nm, speed_mps, dt_s, false)
+    }
+
+    /// [`Guard::apply`], told whether the wheels slip ([`SafetyParams::wheels_slip`] on
+    /// trusted wheel speeds): while they do, and for `slip_hold_s` after, the sum may lie
+    /// between zero and the target.
+    pub fn apply_slipping(
+        &mut self,
+        proposed: [f64; 4],
+        sum_target_nm: f64,
+        speed_mps: f64,
+        dt_s: f64,
+        slipping: bool,
+    ) -> GuardReport {
         let lim = &self.lim;
         let target = lim.sum_target_nm(sum_target_nm);
         let mut v = 0;
@@ -172,9 +195,22 @@ impl Guard {
             v |= violation::NONFINITE;
         }
 
+        // The wheels slipped within `slip_hold_s`: the controller ramps its drive back up
+        // itself, instead of the guard putting the driver's sum back at once.
+        self.since_slip_s = if slipping {
+            0.0
+        } else {
+            self.since_slip_s + dt_s.max(0.0)
+        };
+        let lim = &self.lim;
         let sum: f64 = t.iter().sum();
-        if (sum - target).abs() > lim.sum_tolerance_nm {
-            let shift = (target - sum) / 4.0;
+        let aim = if self.since_slip_s <= lim.slip_hold_s {
+            sum.clamp(target.min(0.0), target.max(0.0))
+        } else {
+            target
+        };
+        if (sum - aim).abs() > lim.sum_tolerance_nm {
+            let shift = (aim - sum) / 4.0;
             t.iter_mut().for_each(|x| *x += shift);
             v |= violation::SUM;
         }

@@ -91,6 +91,10 @@ pub struct SafetyParams {
     pub wheel_spread_rel: f64,
     /// [rad/s] allowed |motor speed - wheel speed| (in-wheel motors turn with their wheel).
     pub motor_wheel_speed_tol_radps: f64,
+    /// [rad/s2] the fastest a wheel's speed can change (its motor's torque and the road's
+    /// on its inertia: 1000 Nm on 1.5 kg m2 is 670 rad/s2). A faster step is a sensor, so
+    /// the motors then confirm no wheel's speed and the spread is judged on its own.
+    pub wheel_accel_max_radps2: f64,
     /// [m/s] below this vehicle speed the yaw-rate cross-check is not made (a_y / u blows up).
     pub yaw_check_min_speed_mps: f64,
     /// [rad/s] allowed |yaw rate - a_y / u| (the difference is the sideslip rate; 0.35 rad/s
@@ -104,6 +108,17 @@ pub struct SafetyParams {
     pub max_torque_rate_nmps: f64,
     /// [Nm] allowed |sum of requests - driver request| (clamped to what the motors can give).
     pub sum_tolerance_nm: f64,
+    /// [m/s] the rim-speed spread (max - min) past which the guard finds the wheels slipping,
+    /// plus `slip_spread_rel` of the mean rim speed; while they do, the sum may lie anywhere
+    /// between zero and the driver request: the drive a spinning (or the braking a locking)
+    /// wheel cannot put on the road is taken back, never added (guard.rs).
+    pub slip_spread_abs_mps: f64,
+    /// See [`SafetyParams::slip_spread_abs_mps`].
+    pub slip_spread_rel: f64,
+    /// [s] how long after the wheels last slipped the sum may still lie below the driver
+    /// request (the controller ramps its drive back up itself; the guard putting the whole
+    /// request back at once spun the low side's wheels again at 5-10 Hz).
+    pub slip_hold_s: f64,
     /// [Nm] allowed |left sum - right sum| at standstill.
     pub lr_diff_min_nm: f64,
     /// [Nm/(m/s)] increase of the allowed left/right difference with vehicle speed.
@@ -133,11 +148,15 @@ impl Default for SafetyParams {
             wheel_spread_abs_mps: 2.0,
             wheel_spread_rel: 0.15,
             motor_wheel_speed_tol_radps: 5.0,
+            wheel_accel_max_radps2: 2000.0,
             yaw_check_min_speed_mps: 5.0,
             yaw_consistency_tol_radps: 0.35,
             max_torque_nm: 1000.0,
             max_torque_rate_nmps: 25_000.0,
             sum_tolerance_nm: 100.0,
+            slip_spread_abs_mps: 0.5,
+            slip_spread_rel: 0.05,
+            slip_hold_s: 1.0,
             lr_diff_min_nm: 400.0,
             lr_diff_per_mps: 200.0,
             lr_diff_max_nm: 3000.0,
@@ -147,7 +166,7 @@ impl Default for SafetyParams {
 
 impl SafetyParams {
     /// The fields that must be positive, named as in errors.
-    fn positive_fields(&self) -> [(&'static str, f64); 24] {
+    fn positive_fields(&self) -> [(&'static str, f64); 26] {
         [
             ("safety.stale_after_periods", self.stale_after_periods),
             ("safety.default_period_s", self.default_period_s),
@@ -181,6 +200,7 @@ impl SafetyParams {
                 "safety.motor_wheel_speed_tol_radps",
                 self.motor_wheel_speed_tol_radps,
             ),
+            ("safety.wheel_accel_max_radps2", self.wheel_accel_max_radps2),
             (
                 "safety.yaw_check_min_speed_mps",
                 self.yaw_check_min_speed_mps,
@@ -192,9 +212,23 @@ impl SafetyParams {
             ("safety.max_torque_nm", self.max_torque_nm),
             ("safety.max_torque_rate_nmps", self.max_torque_rate_nmps),
             ("safety.sum_tolerance_nm", self.sum_tolerance_nm),
+            ("safety.slip_spread_abs_mps", self.slip_spread_abs_mps),
             ("safety.lr_diff_min_nm", self.lr_diff_min_nm),
             ("safety.lr_diff_max_nm", self.lr_diff_max_nm),
         ]
+    }
+
+    /// The output guard's traction test (guard.rs): the wheels slip, their rim speeds
+    /// `rim_mps` [m/s] spread (max - min) by more than `slip_spread_abs_mps +
+    /// slip_spread_rel * |mean|`. Any non-finite speed: no.
+    pub fn wheels_slip(&self, rim_mps: &[f64; 4]) -> bool {
+        if !rim_mps.iter().all(|x| x.is_finite()) {
+            return false;
+        }
+        let max = rim_mps.iter().copied().fold(f64::MIN, f64::max);
+        let min = rim_mps.iter().copied().fold(f64::MAX, f64::min);
+        let mean = rim_mps.iter().sum::<f64>() / 4.0;
+        max - min > self.slip_spread_abs_mps + self.slip_spread_rel * mean.abs()
     }
 
     /// Validate every field; the error names the first bad one as `safety.<field>`.
@@ -204,6 +238,8 @@ impl SafetyParams {
         }
         let non_negative = [
             ("safety.wheel_spread_rel", self.wheel_spread_rel),
+            ("safety.slip_spread_rel", self.slip_spread_rel),
+            ("safety.slip_hold_s", self.slip_hold_s),
             ("safety.lr_diff_per_mps", self.lr_diff_per_mps),
         ];
         for (field, value) in non_negative {

@@ -4,8 +4,15 @@
 //! between independent sensors, each attributed to the signal group it distrusts:
 //!
 //! * wheel speeds against each other: the spread of the rim speeds (max - min) may not exceed
-//!   `wheel_spread_abs_mps + wheel_spread_rel * mean` (slip in traction and braking, and the
-//!   track-width difference in a turn, stay well inside);
+//!   `wheel_spread_abs_mps + wheel_spread_rel * mean` (ordinary slip in traction and braking,
+//!   and the track-width difference in a turn, stay well inside), unless every wheel's own
+//!   motor confirms its speed (below) and no wheel's speed stepped within the motor's period
+//!   by more than a wheel can turn in a cycle (`wheel_accel_max_radps2`): two independent
+//!   sensors agreeing on each wheel make a spread a wheel that really spins or locks (a
+//!   split-friction launch spins the low side's wheels past any spread limit within 40 ms),
+//!   which the controller's slip limiter is there to take back, not a sensor fault. A sensor
+//!   that jumps (reads 1.5x at once) is not physical: the spread finds it at once, where the
+//!   motor's older speed would take the motor's period to;
 //! * wheel speeds against motor speeds (in-wheel motors turn with their wheel): the two are
 //!   independent measurements of the same vehicle speed. The motor status comes at a slower
 //!   cycle than the wheel speeds (20 ms against 5 ms on tvgw's network), so the motor speed
@@ -179,6 +186,23 @@ impl WheelHistory {
         self.filled = (self.filled + 1).min(Self::MAX);
     }
 
+    /// Whether no wheel's speed changed by more than `max_step` [rad/s] from one cycle to the
+    /// next over the window, the latest `w` included (a speed that is not finite: no).
+    pub fn steps_within(&self, w: &[f64; 4], max_step: f64) -> bool {
+        let mut later = *w;
+        for k in 0..self.window.min(self.filled) {
+            let s = &self.samples[(self.next + Self::MAX - 1 - k) % Self::MAX];
+            for i in 0..4 {
+                let step = (later[i] - s[i]).abs();
+                if step.is_nan() || step > max_step {
+                    return false;
+                }
+            }
+            later = *s;
+        }
+        w.iter().all(|x| x.is_finite())
+    }
+
     /// [rad/s] per wheel, the lowest and highest speed of the window (the latest only when
     /// nothing was pushed yet: then each band is `w`).
     pub fn band(&self, w: &[f64; 4]) -> [[f64; 2]; 4] {
@@ -204,17 +228,21 @@ pub fn check_consistency(
     range_bad: u32,
 ) -> u32 {
     let band = i.wheel_speed_radps.map(|w| [w, w]);
-    check_consistency_aged(i, lim, wheel_radius_m, range_bad, &band)
+    check_consistency_aged(i, lim, wheel_radius_m, range_bad, &band, true)
 }
 
 /// [`check_consistency`] with each motor speed checked against the band its wheel's speed
 /// spanned over the motor message's period (`wheel_band` [rad/s], from [`WheelHistory`]).
+/// `motors_can_confirm`: every motor speed comes from a valid message and no wheel's speed
+/// stepped faster than a wheel turns ([`WheelHistory::steps_within`]); otherwise the motors
+/// confirm no wheel's speed, and the spread is judged on its own.
 pub fn check_consistency_aged(
     i: &Inputs,
     lim: &SafetyParams,
     wheel_radius_m: f64,
     range_bad: u32,
     wheel_band: &[[f64; 2]; 4],
+    motors_can_confirm: bool,
 ) -> u32 {
     let mut bad = 0;
     let r = wheel_radius_m;
@@ -223,9 +251,8 @@ pub fn check_consistency_aged(
         let max = rim.iter().copied().fold(f64::MIN, f64::max);
         let min = rim.iter().copied().fold(f64::MAX, f64::min);
         let mean = rim.iter().sum::<f64>() / 4.0;
-        if max - min > wheel_spread_limit_mps(mean, lim) {
-            bad |= group::WHEEL_SPEED;
-        }
+        // Each wheel's speed confirmed by its own motor: a spread is slip, not a sensor.
+        let mut confirmed = false;
         if range_bad & group::MOTOR_SPEED == 0 {
             let tol = lim.motor_wheel_speed_tol_radps;
             let off = i
@@ -236,6 +263,10 @@ pub fn check_consistency_aged(
             if off {
                 bad |= group::WHEEL_SPEED | group::MOTOR_SPEED;
             }
+            confirmed = !off && motors_can_confirm;
+        }
+        if !confirmed && max - min > wheel_spread_limit_mps(mean, lim) {
+            bad |= group::WHEEL_SPEED;
         }
         if range_bad & (group::YAW_RATE | group::ACCEL) == 0 && mean >= lim.yaw_check_min_speed_mps
         {
@@ -251,7 +282,7 @@ pub fn check_consistency_aged(
 /// Both families of checks.
 pub fn check(i: &Inputs, lim: &SafetyParams, wheel_radius_m: f64) -> Findings {
     let band = i.wheel_speed_radps.map(|w| [w, w]);
-    check_aged(i, lim, wheel_radius_m, &band, 0)
+    check_aged(i, lim, wheel_radius_m, &band, 0, true)
 }
 
 /// [`check`] with the motor speeds checked against the wheel speeds' recent band, and range
@@ -267,12 +298,21 @@ pub fn check_aged(
     wheel_radius_m: f64,
     wheel_band: &[[f64; 2]; 4],
     invalid: u32,
+    wheels_physical: bool,
 ) -> Findings {
     let out = inputs_out_of_range(i, lim);
     let range_bad = groups_of_inputs(out);
+    let motors_can_confirm = wheels_physical && groups_of_inputs(invalid) & group::MOTOR_SPEED == 0;
     Findings {
         range: groups_of_inputs(out & !invalid),
-        implausible: check_consistency_aged(i, lim, wheel_radius_m, range_bad, wheel_band),
+        implausible: check_consistency_aged(
+            i,
+            lim,
+            wheel_radius_m,
+            range_bad,
+            wheel_band,
+            motors_can_confirm,
+        ),
         out_of_range: out & !invalid,
     }
 }
@@ -306,14 +346,14 @@ mod tests {
         let band = h.band(&i.wheel_speed_radps);
         assert_eq!(band[0], [w0, w0 + 16.0]);
         let bad = |f: &Findings| f.implausible & group::MOTOR_SPEED != 0;
-        assert!(!bad(&check_aged(&i, &lim, R, &band, 0)));
+        assert!(!bad(&check_aged(&i, &lim, R, &band, 0, true)));
         // Without the history (the latest wheel speed only), the check trips ...
         assert!(bad(&check(&i, &lim, R)));
         // ... and a motor speed outside every recent wheel speed trips it with the history.
         i.motor_speed_radps[0] = w0 - lim.motor_wheel_speed_tol_radps - 0.1;
-        assert!(bad(&check_aged(&i, &lim, R, &band, 0)));
+        assert!(bad(&check_aged(&i, &lim, R, &band, 0, true)));
         i.motor_speed_radps[0] = 0.0;
-        assert!(bad(&check_aged(&i, &lim, R, &band, 0)));
+        assert!(bad(&check_aged(&i, &lim, R, &band, 0, true)));
     }
 
     /// Straight driving at 20 m/s, everything consistent.
@@ -490,19 +530,19 @@ mod tests {
             implausible: 0,
             out_of_range: MotorTorqueFl.bit() | MotorSpeedFl.bit(),
         };
-        assert_eq!(check_aged(&i, &l, R, &band, 0), valid);
+        assert_eq!(check_aged(&i, &l, R, &band, 0, true), valid);
         assert_eq!(check(&i, &l, R), valid);
-        assert_eq!(check_aged(&i, &l, R, &band, fl), Findings::default());
+        assert_eq!(check_aged(&i, &l, R, &band, fl, true), Findings::default());
         i.motor_torque_nm[1] = f64::NAN;
         let fr = Findings {
             range: group::MOTOR_TORQUE,
             implausible: 0,
             out_of_range: MotorTorqueFr.bit(),
         };
-        assert_eq!(check_aged(&i, &l, R, &band, fl), fr);
+        assert_eq!(check_aged(&i, &l, R, &band, fl, true), fr);
         // FL's old speed, out of range, is not cross-checked against its wheel either.
         assert_eq!(
-            check_aged(&i, &l, R, &band, fl | MotorTorqueFr.bit()).implausible,
+            check_aged(&i, &l, R, &band, fl | MotorTorqueFr.bit(), true).implausible,
             0
         );
     }
@@ -630,11 +670,78 @@ mod tests {
                 let mut i = nominal();
                 i.wheel_speed_radps = [base; 4];
                 i.wheel_speed_radps[0] = base + k * spread / R;
-                i.motor_speed_radps = i.wheel_speed_radps;
-                let bad = check_consistency(&i, &l, R, 0);
+                // No motor speed to confirm the wheels (out of range): the spread alone.
+                i.motor_speed_radps = [f64::NAN; 4];
+                let bad = check_consistency(&i, &l, R, group::MOTOR_SPEED);
                 assert_eq!(bad & group::WHEEL_SPEED == 0, ok, "v {v} k {k}");
             }
         }
+    }
+
+    #[test]
+    fn wheel_steps_within_the_window() {
+        let mut h = WheelHistory::new(3);
+        let w = [50.0; 4];
+        assert!(h.steps_within(&w, 0.0));
+        assert!(!h.steps_within(&[50.0, 50.0, f64::NAN, 50.0], 1e9));
+        for k in 0..3 {
+            h.push(&[50.0 + k as f64, 50.0, 50.0, 50.0]);
+        }
+        // FL rose 1 rad/s a cycle: within 1, not within a hair less.
+        assert!(h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0));
+        assert!(!h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0 - 1e-9));
+        // The latest step counts as well, on any wheel.
+        assert!(!h.steps_within(&[52.0, 50.0, 50.0, 51.5], 1.0));
+        // A step of 8 rad/s (52 to 60) is found while it is in the window, and forgotten
+        // once it is older.
+        let at = [60.0, 50.0, 50.0, 50.0];
+        for _ in 0..2 {
+            h.push(&at);
+            assert!(!h.steps_within(&at, 7.9));
+        }
+        h.push(&at);
+        assert!(h.steps_within(&at, 0.0));
+    }
+
+    /// A split-friction launch: the low side's wheels spin at three times the car's speed.
+    /// Each motor turning with its wheel confirms it, so the spread is slip, not a sensor
+    /// fault; a motor speed that cannot confirm (stale, out of range, or off its wheel)
+    /// leaves the spread to be judged on its own.
+    #[test]
+    fn a_spread_every_motor_confirms_is_slip_not_a_fault() {
+        let l = lim();
+        let mut i = nominal();
+        let w = 6.0 / R;
+        i.wheel_speed_radps = [3.0 * w, w, 3.0 * w, w];
+        i.motor_speed_radps = i.wheel_speed_radps;
+        let band = i.wheel_speed_radps.map(|x| [x, x]);
+        assert_eq!(check_consistency(&i, &l, R, 0), 0);
+        assert!(check_aged(&i, &l, R, &band, 0, true).is_clear());
+        // One motor's message stale: it confirms nothing, the spread is a finding.
+        let stale = Input::MotorSpeedRl.bit();
+        let f = check_aged(&i, &l, R, &band, stale, true);
+        assert_eq!(f.implausible, group::WHEEL_SPEED);
+        // A message of another group stale: the motors still confirm.
+        let f = check_aged(&i, &l, R, &band, Input::YawRate.bit(), true);
+        assert_eq!(f.implausible, 0);
+        // Motor speeds out of range: the same.
+        let bad = check_consistency(&i, &l, R, group::MOTOR_SPEED);
+        assert_eq!(bad, group::WHEEL_SPEED);
+        // A motor off its wheel: the cross-check names both groups, the spread with them.
+        let mut j = i;
+        j.motor_speed_radps[0] = w;
+        assert_eq!(
+            check_consistency(&j, &l, R, 0),
+            group::WHEEL_SPEED | group::MOTOR_SPEED
+        );
+        // A wheel whose speed jumped (a sensor reading 1.5x at once) is not confirmed by a
+        // motor speed still inside its band: the spread is a finding at once.
+        let f = check_aged(&i, &l, R, &band, 0, false);
+        assert_eq!(f.implausible, group::WHEEL_SPEED);
+        // Without a spread, nothing.
+        let mut k = nominal();
+        k.motor_speed_radps = [f64::NAN; 4];
+        assert_eq!(check_consistency(&k, &l, R, group::MOTOR_SPEED), 0);
     }
 
     #[test]
