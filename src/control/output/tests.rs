@@ -2,6 +2,14 @@
 
 use super::*;
 
+/// The default controller's slip limiter (`ControllerParams`' defaults).
+const LIMIT: SlipLimit = SlipLimit {
+    slip: 0.08,
+    gain_nm: 10_000.0,
+    onset_share: 0.8,
+    release_nmps: 300.0,
+};
+
 fn stage() -> OutputStage {
     OutputStage::new(MotorLimits::new(&VehicleParams::default()), false)
 }
@@ -98,12 +106,7 @@ fn out_of_reach_the_sum_falls_short_and_the_split_stays() {
 fn launch(keep_split: bool) -> (OutputStage, [f64; 4]) {
     let mut s = OutputStage::new(MotorLimits::new(&VehicleParams::default()), keep_split);
     s.set_command([600.0, 1000.0, 600.0, 1000.0]);
-    let limit = SlipLimit {
-        slip: 0.08,
-        gain_nm: 10_000.0,
-        onset_share: 0.8,
-        release_nmps: 300.0,
-    };
+    let limit = LIMIT;
     s.limit_slip(
         &limit,
         &[0.5, 0.0, 0.5, 0.0],
@@ -151,12 +154,7 @@ fn a_launch_on_split_friction_comes_down_on_both_sides() {
 
 #[test]
 fn the_traction_hold_keeps_a_wheel_below_what_it_slipped_at_while_the_sum_is_unmet() {
-    let limit = SlipLimit {
-        slip: 0.08,
-        gain_nm: 10_000.0,
-        onset_share: 0.8,
-        release_nmps: 300.0,
-    };
+    let limit = LIMIT;
     let (mut s, _) = launch(true);
     // FL began to slip at 600 Nm: held at 480, rising 1.5 Nm a cycle once it grips.
     s.limit_slip(
@@ -209,12 +207,7 @@ fn coasting_the_slip_bound_shapes_only_the_accumulator() {
     // accumulated command at the rate limit, the others keep the sum.
     let mut s = stage();
     s.set_command([300.0, -300.0, 300.0, -300.0]);
-    let limit = SlipLimit {
-        slip: 0.08,
-        gain_nm: 10_000.0,
-        onset_share: 0.8,
-        release_nmps: 300.0,
-    };
+    let limit = LIMIT;
     s.limit_slip(
         &limit,
         &[0.5, 0.0, 0.0, 0.0],
