@@ -277,7 +277,9 @@ impl Gateway {
         let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
         let max_step = self.safety.wheel_accel_max_radps2 * dt_s;
-        let physical = (self.wheel_history).steps_within(&inputs.wheel_speed_radps, max_step);
+        let physical = self
+            .wheel_history
+            .steps_within(&inputs.wheel_speed_radps, max_step);
         self.wheel_history.push(&inputs.wheel_speed_radps);
         let findings = self.findings(&inputs, &band, physical);
         let before = self.supervisor.state();

@@ -11,9 +11,9 @@
 //!    four motors can give) when they are more than `sum_tolerance_nm` off. While the guard
 //!    finds the wheels slipping ([`SafetyParams::wheels_slip`], from the wheel speeds
 //!    alone), and for `slip_hold_s` after, the sum may lie anywhere between zero and the
-//!    target (shifted onto the nearer end when it is outside): a wheel that spins under drive, or locks under braking, puts
-//!    no more on the road however much it is given, so what the controller's slip limiter
-//!    takes back is let through. The guard never lets more than the driver's request, or
+//!    target (shifted onto the nearer end when it is outside): a wheel that spins under
+//!    drive, or locks under braking, puts no more on the road however much it is given, so
+//!    what the controller's slip limiter takes back is let through. The guard never lets more than the driver's request, or
 //!    the opposite sign, through;
 //! 3. left/right: move torque from the stronger side to the weaker until |L - R| is within
 //!    `lr_diff_limit_nm(speed)` (the sum is kept);
@@ -185,6 +185,13 @@ impl Guard {
         dt_s: f64,
         slipping: bool,
     ) -> GuardReport {
+        // The wheels slipped within `slip_hold_s`: the controller ramps its drive back up
+        // itself, instead of the guard putting the driver's sum back at once.
+        self.since_slip_s = if slipping {
+            0.0
+        } else {
+            self.since_slip_s + dt_s.max(0.0)
+        };
         let lim = &self.lim;
         let target = lim.sum_target_nm(sum_target_nm);
         let mut v = 0;
@@ -195,14 +202,6 @@ impl Guard {
             v |= violation::NONFINITE;
         }
 
-        // The wheels slipped within `slip_hold_s`: the controller ramps its drive back up
-        // itself, instead of the guard putting the driver's sum back at once.
-        self.since_slip_s = if slipping {
-            0.0
-        } else {
-            self.since_slip_s + dt_s.max(0.0)
-        };
-        let lim = &self.lim;
         let sum: f64 = t.iter().sum();
         let aim = if self.since_slip_s <= lim.slip_hold_s {
             sum.clamp(target.min(0.0), target.max(0.0))

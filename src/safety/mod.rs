@@ -225,10 +225,8 @@ impl SafetyParams {
         if !rim_mps.iter().all(|x| x.is_finite()) {
             return false;
         }
-        let max = rim_mps.iter().copied().fold(f64::MIN, f64::max);
-        let min = rim_mps.iter().copied().fold(f64::MAX, f64::min);
-        let mean = rim_mps.iter().sum::<f64>() / 4.0;
-        max - min > self.slip_spread_abs_mps + self.slip_spread_rel * mean.abs()
+        let (spread, mean) = plausibility::rim_spread(rim_mps);
+        spread > self.slip_spread_abs_mps + self.slip_spread_rel * mean.abs()
     }
 
     /// Validate every field; the error names the first bad one as `safety.<field>`.

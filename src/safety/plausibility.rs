@@ -149,6 +149,14 @@ pub fn groups_of_inputs(inputs: u32) -> u32 {
         .fold(0, |g, &i| g | group_of(i))
 }
 
+/// [m/s] the spread (max - min) of four rim speeds and their mean: what the wheel
+/// cross-check here and the output guard's traction test ([`SafetyParams::wheels_slip`]) read.
+pub fn rim_spread(rim_mps: &[f64; 4]) -> (f64, f64) {
+    let max = rim_mps.iter().copied().fold(f64::MIN, f64::max);
+    let min = rim_mps.iter().copied().fold(f64::MAX, f64::min);
+    (max - min, rim_mps.iter().sum::<f64>() / 4.0)
+}
+
 /// [m/s] the largest rim-speed spread the wheel cross-check allows at mean rim speed `v`.
 pub fn wheel_spread_limit_mps(v_mps: f64, lim: &SafetyParams) -> f64 {
     lim.wheel_spread_abs_mps + lim.wheel_spread_rel * v_mps.abs()
@@ -247,10 +255,7 @@ pub fn check_consistency_aged(
     let mut bad = 0;
     let r = wheel_radius_m;
     if range_bad & group::WHEEL_SPEED == 0 {
-        let rim = i.wheel_speed_radps.map(|w| w * r);
-        let max = rim.iter().copied().fold(f64::MIN, f64::max);
-        let min = rim.iter().copied().fold(f64::MAX, f64::min);
-        let mean = rim.iter().sum::<f64>() / 4.0;
+        let (spread, mean) = rim_spread(&i.wheel_speed_radps.map(|w| w * r));
         // Each wheel's speed confirmed by its own motor: a spread is slip, not a sensor.
         let mut confirmed = false;
         if range_bad & group::MOTOR_SPEED == 0 {
@@ -265,7 +270,7 @@ pub fn check_consistency_aged(
             }
             confirmed = !off && motors_can_confirm;
         }
-        if !confirmed && max - min > wheel_spread_limit_mps(mean, lim) {
+        if !confirmed && spread > wheel_spread_limit_mps(mean, lim) {
             bad |= group::WHEEL_SPEED;
         }
         if range_bad & (group::YAW_RATE | group::ACCEL) == 0 && mean >= lim.yaw_check_min_speed_mps
