@@ -6,14 +6,12 @@
 //!   where the passive car stays at 2.3; before the envelope's integral allowed for the
 //!   offsets not yet learnt, the biases of opposite sense (+1 deg/s, -0.3 m/s2) slid to
 //!   10.0 deg to the right and the yaw-rate offset alone to 5.2 deg.
-//!   One case misses the 0.5 deg target and is held to what it reaches instead: the biases of
-//!   opposite sense to the right, +0.63 deg (the passive car 2.34 deg, the default 2.97,
-//!   its last sample, with the driver at full lock). It had passed at +0.41 only because the
-//!   wheel-speed spread check, which at 32 deg of road-wheel angle took the steering's own
-//!   spread for a sensor fault, dropped the control four times in the last second; with the
-//!   spread a wheel's own motor confirms no longer a fault, the controller keeps tracking a
-//!   yaw rate the unlearnt offset puts 1 deg/s off (docs/standard-tests.md, "Where it is
-//!   weak").
+//!   The biases of opposite sense to the right slid 0.63 deg past the passive car (2.97 deg
+//!   against 2.34) once the wheel-speed spread check no longer dropped the control at full
+//!   lock: the offset the envelope learnt in the circle at 24 m/s is the sum a_y's offset /
+//!   u - r's, and by the time the car had slowed to 20 m/s at full lock it read the slide
+//!   0.15-0.3 deg/s slower than it was. The envelope now counts what an offset learnt at
+//!   another speed may be off by as slide: 2.73 deg, +0.39.
 //! * The ISO 4138 circle to the right with the biases of opposite sense spun (141 deg of
 //!   sideslip) while the controller held the true yaw rate 1 deg/s above Eq 18's reference;
 //!   its second of straight running before the steering now separates both offsets.
@@ -59,14 +57,10 @@ fn a_biased_imu_does_not_slide_past_the_passive_car_in_the_friction_drop() {
                 p.peak_beta_rad.to_degrees()
             );
             assert!(run.stable && run.peak_beta_rad < BETA_STABLE_RAD, "{what}");
-            // The one case past the target (the module's documentation): held there.
-            let missed = (r_bias_deg, ay_bias) == (1.0, -0.3) && run.key.ends_with("right");
-            let excess = if missed {
-                0.65f64.to_radians()
-            } else {
-                BETA_EXCESS_RAD
-            };
-            assert!(run.peak_beta_rad - p.peak_beta_rad <= excess, "{what}");
+            assert!(
+                run.peak_beta_rad - p.peak_beta_rad <= BETA_EXCESS_RAD,
+                "{what}"
+            );
         }
     }
 }

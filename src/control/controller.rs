@@ -416,6 +416,11 @@ impl Controller {
             } else {
                 0.0
             },
+            lat_offset_unknown_mps2: if self.params.sensor_offset_learning {
+                self.offsets.unknown_lat_accel_mps2()
+            } else {
+                0.0
+            },
             offsets_learning: self.offsets.learning() != Learning::Held,
             // The hand-over (`offset_handover`, on by default): with it off the envelope
             // is told of no change and keeps its own offset as it learnt it.

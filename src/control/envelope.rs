@@ -39,7 +39,9 @@
 //! make widens that gate and speeds the pull (outward only, in a turn). With
 //! `offset_handover` (on by default), when they are learnt, what of them the envelope had
 //! learnt itself is handed over (not taken off twice), and what they drifted the integral
-//! by is pulled out while the car runs straight.
+//! by is pulled out while the car runs straight. The offset the envelope learns itself is
+//! one sum at one speed; at another, what the accelerometer's unlearnt offset may make it
+//! off by is integrated as slide ([`Envelope::learn_offset`]).
 //!
 //! Last, the reference is kept within reach of the yaw rate: |P (r_d - r)| no more than the
 //! yaw moment the four tires can give by their longitudinal forces (mu m g w / 2, with the
@@ -131,6 +133,8 @@ pub struct Envelope {
     /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight or
     /// turns steadily.
     rate_bias_radps: f64,
+    /// [1/m] 1 / u at which `rate_bias_radps` was learnt (low-passed alike; zero: none).
+    inv_u_learnt: f64,
     /// The steady-turn check.
     steady: Steady,
     /// What the last cycle did.
@@ -232,6 +236,11 @@ pub struct Motion {
     /// straight (`control::offsets`), beyond `envelope_bias_rate_radps` (zero when the
     /// offsets are not learnt at all).
     pub rate_offset_unknown_radps: f64,
+    /// [m/s2] the lateral-acceleration offset the accelerometer may still have, not yet
+    /// learnt going straight (zero when the offsets are not learnt at all): the envelope's
+    /// own offset, learnt as a sum at one speed, is off by up to this times the change of
+    /// 1 / u since.
+    pub lat_offset_unknown_mps2: f64,
     /// `control::offsets` learns the IMU's offsets this cycle: the envelope does not learn
     /// the same offset straight ahead as well (it would be taken off twice).
     pub offsets_learning: bool,
@@ -385,6 +394,52 @@ impl Envelope {
         };
     }
 
+    /// The sensors' sideslip-rate offset learnt from the rate `raw` [rad/s] the sensors
+    /// show: straight ahead (`straight`) or in a steady turn (`steady`), less what
+    /// `control::offsets` took off since the last cycle. Returns [rad/s] what the offset
+    /// may be off by at this speed, signed outward in a turn (zero straight ahead): the
+    /// offset learnt is the sum a_y's offset / u - r's at the speed it was learnt at, and at
+    /// another speed it is off by up to the accelerometer's unknown offset times the change
+    /// of 1 / u. Without it, the friction drop's circle with the mismatch set's opposite
+    /// IMU biases (learnt at 24 m/s) read a slide 0.15 deg/s slower than it was once the car
+    /// had slowed to 20 m/s at full lock, and slid 0.63 deg past the passive car
+    /// (docs/stability.md, "Sensor offsets").
+    fn learn_offset(&mut self, m: &Motion, raw: f64, straight: bool, steady: bool, dt: f64) -> f64 {
+        // What it takes off the measurements, of an offset learnt here already (straight
+        // ahead before it began, or in a steady turn), is handed over: the envelope's offset
+        // is the part the measurements still carry, and without the hand-over it was taken
+        // off a second time (docs/stability.md, "Sensor offsets").
+        let taken = m.offset_change_radps;
+        if taken * self.rate_bias_radps > 0.0 {
+            self.rate_bias_radps -= taken.signum() * taken.abs().min(self.rate_bias_radps.abs());
+        }
+        let inv_u = 1.0 / m.u_mps.abs();
+        let k = if straight {
+            (dt / BIAS_LEARN_S).min(1.0)
+        } else if steady {
+            (dt / TURN_LEARN_S).min(1.0)
+        } else {
+            0.0
+        };
+        if k > 0.0 {
+            if self.inv_u_learnt == 0.0 {
+                self.inv_u_learnt = inv_u;
+            }
+            self.rate_bias_radps += k * (raw - self.rate_bias_radps);
+            self.inv_u_learnt += k * (inv_u - self.inv_u_learnt);
+        }
+        if steady && !straight {
+            // In a steady turn too (a long corner has no straight to learn on), bounded by
+            // what an IMU's offsets can make of the rate at this speed.
+            let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 * inv_u;
+            self.rate_bias_radps = self.rate_bias_radps.clamp(-max, max);
+        }
+        if self.inv_u_learnt == 0.0 || m.ay_mps2.abs() < STRAIGHT_AY_MPS2 {
+            return 0.0;
+        }
+        -m.ay_mps2.signum() * m.lat_offset_unknown_mps2 * (inv_u - self.inv_u_learnt).abs()
+    }
+
     /// The kinematic sideslip's step for the motion `m` over `dt` [s] (the offsets learnt,
     /// the rate integrated, the washout); its rate [rad/s], offset removed.
     fn update_sideslip(&mut self, p: &ControllerParams, m: &Motion, dt: f64) -> f64 {
@@ -400,23 +455,8 @@ impl Envelope {
         // In the cycles `control::offsets` learns the IMU's offsets, the straight-ahead one
         // is not learnt here as well (it would be taken off twice).
         let learn_straight = straight && !m.offsets_learning;
-        // What it takes off the measurements, of an offset learnt here already (straight
-        // ahead before it began, or in a steady turn), is handed over: the envelope's offset
-        // is the part the measurements still carry, and without the hand-over it was taken
-        // off a second time (docs/stability.md, "Sensor offsets").
         let taken = m.offset_change_radps;
-        if taken * self.rate_bias_radps > 0.0 {
-            self.rate_bias_radps -= taken.signum() * taken.abs().min(self.rate_bias_radps.abs());
-        }
-        if learn_straight {
-            self.rate_bias_radps += (dt / BIAS_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
-        } else if steady {
-            // In a steady turn too (a long corner has no straight to learn on), bounded by
-            // what an IMU's offsets can make of the rate at this speed.
-            let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / m.u_mps.abs();
-            self.rate_bias_radps += (dt / TURN_LEARN_S).min(1.0) * (raw - self.rate_bias_radps);
-            self.rate_bias_radps = self.rate_bias_radps.clamp(-max, max);
-        }
+        let outward_err = self.learn_offset(m, raw, learn_straight, steady, dt);
         let rate = raw - self.rate_bias_radps - self.beta_kin_rad * m.du_dt_mps2 / m.u_mps;
         self.rate_lp_radps += (dt / RATE_FILTER_S).min(1.0) * (rate - self.rate_lp_radps);
         // In a turn, outside a steady state, the estimate may pull the sideslip outward
@@ -451,7 +491,8 @@ impl Envelope {
         // A complementary filter: the kinematic rate integrated, pulled towards the
         // estimator's sideslip only while the rate is a bias's (and, in a turn, outside a
         // steady state, only outward).
-        self.beta_kin_rad += dt * rate + leak * (m.beta_est_rad - self.beta_kin_rad);
+        self.beta_kin_rad +=
+            dt * (rate + outward_err) + leak * (m.beta_est_rad - self.beta_kin_rad);
         rate
     }
 

@@ -186,6 +186,12 @@ impl SensorOffsets {
             + self.unknown_lat * MAX_LAT_ACCEL_OFFSET_MPS2 / u_mps.abs().max(STRAIGHT_MIN_SPEED_MPS)
     }
 
+    /// [m/s2] how much lateral-acceleration offset the accelerometer may still have: the
+    /// unlearnt share of its bound.
+    pub fn unknown_lat_accel_mps2(&self) -> f64 {
+        self.unknown_lat * MAX_LAT_ACCEL_OFFSET_MPS2
+    }
+
     /// The offsets taken off ([`SensorOffsets::correct`]): yaw rate [rad/s] and lateral
     /// acceleration [m/s2], each only once it is larger than what the sensor's noise leaves
     /// in it.

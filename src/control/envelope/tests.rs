@@ -27,6 +27,7 @@ fn motion(r: f64, ay: f64, beta: f64, beta_lin: f64) -> Motion {
         reach_radps: f64::INFINITY,
         mu_reach: 1.0,
         rate_offset_unknown_radps: 0.0,
+        lat_offset_unknown_mps2: 0.0,
         offsets_learning: false,
         offsets_straight: false,
         offset_change_radps: 0.0,
@@ -359,6 +360,82 @@ fn a_steady_turns_offset_is_learnt_and_the_sideslip_stays_on_the_estimate() {
     let max = MAX_R_BIAS_RADPS + MAX_AY_BIAS_MPS2 / 20.0;
     let rate = f.report().beta_rate_radps;
     assert!((rate - (-5.0 * DEG + max)).abs() < 1e-4, "{rate} {max}");
+}
+
+/// The sideslip after `n` cycles of `m` with the steering winding on (not a steady turn),
+/// from an envelope that learnt a steady turn's offset at 20 m/s.
+fn after_the_speed_changed(p: &ControllerParams, m: Motion, n: usize) -> f64 {
+    let mut e = Envelope::default();
+    // A steady left turn at 20 m/s whose sensors show -0.3 deg/s of sideslip rate.
+    let learnt = Motion {
+        lat_offset_unknown_mps2: m.lat_offset_unknown_mps2,
+        ..motion(0.2 + 0.3 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG)
+    };
+    settle(&mut e, p, &learnt, 2000);
+    let mut m = m;
+    for _ in 0..n {
+        m.delta_rad += 0.005 * 0.5 * DEG;
+        e.limit(p, m.r_radps, &m, 0.005);
+    }
+    e.report().beta_rad
+}
+
+#[test]
+fn an_offset_learnt_at_another_speed_is_counted_as_slide_by_what_it_may_be_off() {
+    let p = ControllerParams {
+        envelope: true,
+        ..ControllerParams::default()
+    };
+    // The same sideslip rate shown at 16 m/s (a_y 3.2 m/s2): the learnt sum a_y's offset /
+    // u - r's is right if it is all the gyro's; with 0.45 m/s2 of the accelerometer's
+    // unknown, it may be off by 0.45 (1 / 16 - 1 / 20) = 0.32 deg/s, counted outward
+    // (more slide: negative in a left turn) for 1 s of a turn that is not steady.
+    let slower = |unknown: f64| Motion {
+        u_mps: 16.0,
+        lat_offset_unknown_mps2: unknown,
+        ..motion(0.2 + 0.3 * DEG, 3.2, -2.0 * DEG, -2.0 * DEG)
+    };
+    let counted = after_the_speed_changed(&p, slower(0.45), 200);
+    let known = after_the_speed_changed(&p, slower(0.0), 200);
+    // The steady check takes about 0.2 s to see the steering wind on, and learns at the new
+    // speed meanwhile: some 7 % of the error goes before the turn is not steady.
+    let err = 0.45 * (1.0 / 16.0 - 1.0 / 20.0f64).to_degrees();
+    let moved = (counted - known).to_degrees();
+    assert!(moved < -0.9 * err && moved > -err, "{moved}");
+    assert!(
+        (known + 2.0 * DEG).abs() < 0.01 * DEG,
+        "{}",
+        known.to_degrees()
+    );
+    // At the speed it was learnt at, nothing is counted.
+    let same = |unknown: f64| Motion {
+        lat_offset_unknown_mps2: unknown,
+        ..motion(0.2 + 0.3 * DEG, 4.0, -2.0 * DEG, -2.0 * DEG)
+    };
+    let a = after_the_speed_changed(&p, same(0.45), 200);
+    assert!(
+        (a - after_the_speed_changed(&p, same(0.0), 200)).abs() < 1e-9,
+        "{a}"
+    );
+    // A right turn counts it the other way (outward is positive there).
+    let right = Motion {
+        u_mps: 16.0,
+        lat_offset_unknown_mps2: 0.45,
+        ..motion(-(0.2 + 0.3 * DEG), -3.2, 2.0 * DEG, 2.0 * DEG)
+    };
+    let mut e = Envelope::default();
+    let learnt = Motion {
+        lat_offset_unknown_mps2: 0.45,
+        ..motion(-(0.2 + 0.3 * DEG), -4.0, 2.0 * DEG, 2.0 * DEG)
+    };
+    settle(&mut e, &p, &learnt, 2000);
+    let mut m = right;
+    for _ in 0..200 {
+        m.delta_rad -= 0.005 * 0.5 * DEG;
+        e.limit(&p, m.r_radps, &m, 0.005);
+    }
+    let b = e.report().beta_rad.to_degrees() - 2.0;
+    assert!(b > 0.9 * err && b < err, "{b}");
 }
 
 #[test]
