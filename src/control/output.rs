@@ -75,6 +75,14 @@ pub struct LimitReport {
     pub sum_unmet: bool,
 }
 
+/// [-] the traction hold rises at the full `release_nmps` up to this share of the torque at
+/// which its wheel last broke away, and at [`PROBE_SHARE`] of it beyond: on a split-friction
+/// launch the low side's wheels broke away at the same torque every 0.5 s, the hold rising
+/// straight back past it.
+const KNEE_SHARE: f64 = 0.95;
+/// [-] the share of `release_nmps` at which the hold rises past the knee.
+const PROBE_SHARE: f64 = 0.1;
+
 /// The torque accumulator and the limits.
 #[derive(Clone, Debug)]
 pub struct OutputStage {
@@ -90,6 +98,10 @@ pub struct OutputStage {
     /// is kept while the driver's sum is out of reach (infinite: none).
     hold_lo: [f64; 4],
     hold_hi: [f64; 4],
+    /// [Nm] the torque each wheel had when it last began to slip (under braking negative;
+    /// infinite: none since the hold was gone): where the hold slows down.
+    onset_lo: [f64; 4],
+    onset_hi: [f64; 4],
     /// Each wheel's slip was past the limit in the last call of `limit_slip`.
     slipped: [bool; 4],
     /// The last request could not reach the driver's sum.
@@ -205,6 +217,8 @@ impl OutputStage {
             slip_hi: [f64::INFINITY; 4],
             hold_lo: [f64::NEG_INFINITY; 4],
             hold_hi: [f64::INFINITY; 4],
+            onset_lo: [f64::NEG_INFINITY; 4],
+            onset_hi: [f64::INFINITY; 4],
             slipped: [false; 4],
             sum_unmet: false,
             keep_split,
@@ -238,23 +252,36 @@ impl OutputStage {
             self.slipped[i] = s.abs() > limit.slip;
             if s > limit.slip {
                 if onset {
+                    self.onset_hi[i] = t.max(0.0);
                     self.hold_hi[i] = self.hold_hi[i].min(limit.onset_share * t.max(0.0));
                 }
                 self.slip_hi[i] = (t - limit.gain_nm * (s - limit.slip)).max(0.0);
             } else if s < -limit.slip {
                 if onset {
+                    self.onset_lo[i] = t.min(0.0);
                     self.hold_lo[i] = self.hold_lo[i].max(limit.onset_share * t.min(0.0));
                 }
                 self.slip_lo[i] = (t + limit.gain_nm * (-s - limit.slip)).min(0.0);
             } else {
-                // No slip: the hold rises, and past the motor's limit it is gone.
-                self.hold_hi[i] += release;
-                self.hold_lo[i] -= release;
+                // No slip: the hold rises, at the full rate up to just below the torque at
+                // which the wheel last broke away and slowly past it (the road may give more
+                // as the load or the surface changes); past the motor's limit it is gone.
+                let rise = |hold: f64, onset: f64| {
+                    if hold < KNEE_SHARE * onset {
+                        release
+                    } else {
+                        PROBE_SHARE * release
+                    }
+                };
+                self.hold_hi[i] += rise(self.hold_hi[i], self.onset_hi[i]);
+                self.hold_lo[i] -= rise(-self.hold_lo[i], -self.onset_lo[i]);
                 if self.hold_hi[i] > max {
                     self.hold_hi[i] = f64::INFINITY;
+                    self.onset_hi[i] = f64::INFINITY;
                 }
                 if self.hold_lo[i] < -max {
                     self.hold_lo[i] = f64::NEG_INFINITY;
+                    self.onset_lo[i] = f64::NEG_INFINITY;
                 }
             }
             if self.sum_unmet {

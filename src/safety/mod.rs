@@ -117,7 +117,10 @@ pub struct SafetyParams {
     pub slip_spread_rel: f64,
     /// [s] how long after the wheels last slipped the sum may still lie below the driver
     /// request (the controller ramps its drive back up itself; the guard putting the whole
-    /// request back at once spun the low side's wheels again at 5-10 Hz).
+    /// request back at once spun the low side's wheels again at 5-10 Hz). Longer than the
+    /// controller's traction hold takes to probe back up to the torque a wheel broke away at
+    /// (`control::output`: about 2 s from 900 Nm; at 1 s the guard put the request back
+    /// between two breakaways and spun both low-side wheels to slip 0.4).
     pub slip_hold_s: f64,
     /// [Nm] allowed |left sum - right sum| at standstill.
     pub lr_diff_min_nm: f64,
@@ -156,7 +159,7 @@ impl Default for SafetyParams {
             sum_tolerance_nm: 100.0,
             slip_spread_abs_mps: 0.5,
             slip_spread_rel: 0.05,
-            slip_hold_s: 1.0,
+            slip_hold_s: 2.5,
             lr_diff_min_nm: 400.0,
             lr_diff_per_mps: 200.0,
             lr_diff_max_nm: 3000.0,

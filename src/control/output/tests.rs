@@ -186,12 +186,32 @@ fn the_traction_hold_keeps_a_wheel_below_what_it_slipped_at_while_the_sum_is_unm
     s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
     assert_eq!(s.slip_hi, [f64::INFINITY; 4]);
     assert_eq!(s.hold_hi[0], 321.5);
-    // Risen past the motor's limit, the hold is gone.
+    // It rises at the full rate up to 0.95 of the 400 Nm the wheel broke away at, then at a
+    // tenth of it (probing for more grip).
     s.sum_unmet = true;
-    for _ in 0..2000 {
+    let mut cycles = 0;
+    while s.hold_hi[0] < KNEE_SHARE * 400.0 {
+        s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
+        cycles += 1;
+    }
+    // (380 - 321.5) / 1.5.
+    assert_eq!(cycles, 39, "{}", s.hold_hi[0]);
+    let knee = s.hold_hi[0];
+    assert!((knee - 380.0).abs() < 1e-9, "{knee}");
+    for _ in 0..10 {
+        s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
+    }
+    assert!(
+        (s.hold_hi[0] - knee - 10.0 * 0.15).abs() < 1e-9,
+        "{}",
+        s.hold_hi[0]
+    );
+    // Risen past the motor's limit, the hold is gone, and so is its knee.
+    for _ in 0..5000 {
         s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
     }
     assert_eq!(s.hold_hi, [f64::INFINITY; 4]);
+    assert_eq!(s.onset_hi, [f64::INFINITY; 4]);
     // Braking, the mirror image: a wheel that begins to lock at -500 Nm is held at -400
     // (cut to zero while it locks).
     s.limit_slip(&limit, &[-0.5, 0.0, 0.0, 0.0], &[-500.0; 4], 0.005);
