@@ -76,11 +76,14 @@ pub struct LimitReport {
 }
 
 /// [-] the traction hold rises at the full `release_nmps` up to this share of the torque at
-/// which its wheel last broke away, and at [`PROBE_SHARE`] of it beyond: on a split-friction
-/// launch the low side's wheels broke away at the same torque every 0.5 s, the hold rising
-/// straight back past it.
+/// which its wheel last broke away, at [`PROBE_SHARE`] of it from there to [`KNEE_END_SHARE`]
+/// of that torque, and at the full rate again beyond (the wheel has gripped past where it
+/// broke away: the road gives more now). On a split-friction launch the low side's wheels
+/// broke away at the same torque every 0.5 s, the hold rising straight back past it.
 const KNEE_SHARE: f64 = 0.95;
-/// [-] the share of `release_nmps` at which the hold rises past the knee.
+/// See [`KNEE_SHARE`]: from 560 Nm, 1.3 s of probing; from 900 Nm, 2.1 s.
+const KNEE_END_SHARE: f64 = 1.02;
+/// [-] the share of `release_nmps` at which the hold rises through the knee.
 const PROBE_SHARE: f64 = 0.1;
 
 /// The torque accumulator and the limits.
@@ -264,13 +267,14 @@ impl OutputStage {
                 self.slip_lo[i] = (t + limit.gain_nm * (-s - limit.slip)).min(0.0);
             } else {
                 // No slip: the hold rises, at the full rate up to just below the torque at
-                // which the wheel last broke away and slowly past it (the road may give more
-                // as the load or the surface changes); past the motor's limit it is gone.
+                // which the wheel last broke away, slowly through it (the road may give more
+                // as the load or the surface changes) and at the full rate again once past;
+                // past the motor's limit it is gone.
                 let rise = |hold: f64, onset: f64| {
-                    if hold < KNEE_SHARE * onset {
-                        release
-                    } else {
+                    if (KNEE_SHARE * onset..KNEE_END_SHARE * onset).contains(&hold) {
                         PROBE_SHARE * release
+                    } else {
+                        release
                     }
                 };
                 self.hold_hi[i] += rise(self.hold_hi[i], self.onset_hi[i]);

@@ -206,6 +206,13 @@ fn the_traction_hold_keeps_a_wheel_below_what_it_slipped_at_while_the_sum_is_unm
         "{}",
         s.hold_hi[0]
     );
+    // Past 1.02 of it (408 Nm) the wheel grips where it broke away before: the full rate.
+    while s.hold_hi[0] < KNEE_END_SHARE * 400.0 {
+        s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
+    }
+    let past = s.hold_hi[0];
+    s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
+    assert!((s.hold_hi[0] - past - 1.5).abs() < 1e-9, "{}", s.hold_hi[0]);
     // Risen past the motor's limit, the hold is gone, and so is its knee.
     for _ in 0..5000 {
         s.limit_slip(&limit, &[0.0; 4], &[400.0; 4], 0.005);
@@ -219,6 +226,25 @@ fn the_traction_hold_keeps_a_wheel_below_what_it_slipped_at_while_the_sum_is_unm
     assert_eq!(s.slip_lo[0], 0.0);
     s.limit_slip(&limit, &[0.0; 4], &[-500.0; 4], 0.005);
     assert_eq!(s.slip_lo[0], -401.5);
+}
+
+#[test]
+fn off_a_slippery_patch_the_hold_is_gone_in_3_s() {
+    // A wheel that broke away at 560 Nm and then grips, the driver's sum out of reach: held
+    // at 448, 0.28 s at 300 Nm/s to the knee (532), 1.31 s at 30 Nm/s through it (to 571),
+    // 1.43 s at 300 Nm/s past the motor's 1000 Nm: 3.0 s (1.8 s without the knee).
+    let mut s = stage();
+    s.sum_unmet = true;
+    let slipping = [0.5, 0.0, 0.0, 0.0];
+    s.limit_slip(&LIMIT, &slipping, &[560.0, 0.0, 0.0, 0.0], 0.005);
+    assert_eq!(s.hold_hi[0], 448.0);
+    let mut t = 0.0;
+    while s.hold_hi[0].is_finite() {
+        s.limit_slip(&LIMIT, &[0.0; 4], &[560.0, 0.0, 0.0, 0.0], 0.005);
+        t += 0.005;
+        assert!(t < 3.1, "{}", s.hold_hi[0]);
+    }
+    assert!(t > 2.9, "{t}");
 }
 
 #[test]
