@@ -133,7 +133,7 @@ pub struct Envelope {
     /// [rad/s] the sensors' sideslip-rate offset, learnt while the car goes straight or
     /// turns steadily.
     rate_bias_radps: f64,
-    /// [1/m] 1 / u at which `rate_bias_radps` was learnt (low-passed alike; zero: none).
+    /// [s/m] 1 / u at which `rate_bias_radps` was learnt (low-passed alike; zero: none).
     inv_u_learnt: f64,
     /// The steady-turn check.
     steady: Steady,
@@ -403,7 +403,7 @@ impl Envelope {
     /// of 1 / u. Without it, the friction drop's circle with the mismatch set's opposite
     /// IMU biases (learnt at 24 m/s) read a slide 0.15 deg/s slower than it was once the car
     /// had slowed to 20 m/s at full lock, and slid 0.63 deg past the passive car
-    /// (docs/stability.md, "Sensor offsets").
+    /// (docs/stability.md, "An offset learnt at one speed").
     fn learn_offset(&mut self, m: &Motion, raw: f64, straight: bool, steady: bool, dt: f64) -> f64 {
         // What it takes off the measurements, of an offset learnt here already (straight
         // ahead before it began, or in a steady turn), is handed over: the envelope's offset
