@@ -276,11 +276,11 @@ impl Gateway {
         let reception = self.rx.tick(&self.network, now_us, &mut self.counters);
         let mut inputs = self.rx.inputs(&self.network, dt_s);
         let band = self.wheel_history.band(&inputs.wheel_speed_radps);
-        let max_step = self.safety.wheel_accel_max_radps2 * dt_s;
+        let max_accel = self.safety.wheel_accel_max_radps2;
         let physical = self
             .wheel_history
-            .steps_within(&inputs.wheel_speed_radps, max_step);
-        self.wheel_history.push(&inputs.wheel_speed_radps);
+            .steps_within(&inputs.wheel_speed_radps, dt_s, max_accel);
+        self.wheel_history.push(&inputs.wheel_speed_radps, dt_s);
         let findings = self.findings(&inputs, &band, physical);
         let before = self.supervisor.state();
         let mut verdict = self.supervisor.step(&SupervisorInput {

@@ -168,6 +168,8 @@ pub fn wheel_spread_limit_mps(v_mps: f64, lim: &SafetyParams) -> f64 {
 #[derive(Clone, Copy, Debug)]
 pub struct WheelHistory {
     samples: [[f64; 4]; WheelHistory::MAX],
+    /// [s] the time from the sample before each sample to it.
+    dts: [f64; WheelHistory::MAX],
     next: usize,
     filled: usize,
     window: usize,
@@ -181,32 +183,40 @@ impl WheelHistory {
     pub fn new(window: usize) -> Self {
         Self {
             samples: [[0.0; 4]; Self::MAX],
+            dts: [0.0; Self::MAX],
             next: 0,
             filled: 0,
             window: window.clamp(1, Self::MAX),
         }
     }
 
-    /// This cycle's wheel speeds [rad/s].
-    pub fn push(&mut self, w: &[f64; 4]) {
+    /// This cycle's wheel speeds [rad/s], `dt_s` [s] after the last cycle's.
+    pub fn push(&mut self, w: &[f64; 4], dt_s: f64) {
         self.samples[self.next] = *w;
+        self.dts[self.next] = dt_s;
         self.next = (self.next + 1) % Self::MAX;
         self.filled = (self.filled + 1).min(Self::MAX);
     }
 
-    /// Whether no wheel's speed changed by more than `max_step` [rad/s] from one cycle to the
-    /// next over the window, the latest `w` included (a speed that is not finite: no).
-    pub fn steps_within(&self, w: &[f64; 4], max_step: f64) -> bool {
-        let mut later = *w;
+    /// Whether no wheel's speed changed faster than `max_accel` [rad/s2] from one cycle to
+    /// the next over the window, the latest `w` included, `dt_s` [s] after the last sample
+    /// (a speed that is not finite: no). Each step is judged over its own time: a late cycle
+    /// allows its own step more, not the steps before it (with the latest cycle's time for
+    /// every step, a wheel-speed sensor's jump was taken for a physical one after a 27 ms
+    /// gap, and the motors' confirmation waived the spread it made).
+    pub fn steps_within(&self, w: &[f64; 4], dt_s: f64, max_accel: f64) -> bool {
+        let (mut later, mut dt) = (*w, dt_s);
         for k in 0..self.window.min(self.filled) {
-            let s = &self.samples[(self.next + Self::MAX - 1 - k) % Self::MAX];
+            let at = (self.next + Self::MAX - 1 - k) % Self::MAX;
+            let s = &self.samples[at];
+            let max_step = max_accel * dt;
             for i in 0..4 {
                 let step = (later[i] - s[i]).abs();
                 if step.is_nan() || step > max_step {
                     return false;
                 }
             }
-            later = *s;
+            (later, dt) = (*s, self.dts[at]);
         }
         w.iter().all(|x| x.is_finite())
     }
@@ -345,7 +355,7 @@ mod tests {
         let w0 = i.wheel_speed_radps[0];
         for k in 0..5 {
             i.wheel_speed_radps[0] = w0 + 4.0 * k as f64;
-            h.push(&i.wheel_speed_radps);
+            h.push(&i.wheel_speed_radps, 0.005);
         }
         i.motor_speed_radps[0] = w0;
         let band = h.band(&i.wheel_speed_radps);
@@ -685,27 +695,53 @@ mod tests {
 
     #[test]
     fn wheel_steps_within_the_window() {
+        // Cycles of 1 s, so that the acceleration bound reads as a step.
         let mut h = WheelHistory::new(3);
         let w = [50.0; 4];
-        assert!(h.steps_within(&w, 0.0));
-        assert!(!h.steps_within(&[50.0, 50.0, f64::NAN, 50.0], 1e9));
+        assert!(h.steps_within(&w, 1.0, 0.0));
+        assert!(!h.steps_within(&[50.0, 50.0, f64::NAN, 50.0], 1.0, 1e9));
         for k in 0..3 {
-            h.push(&[50.0 + k as f64, 50.0, 50.0, 50.0]);
+            h.push(&[50.0 + k as f64, 50.0, 50.0, 50.0], 1.0);
         }
         // FL rose 1 rad/s a cycle: within 1, not within a hair less.
-        assert!(h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0));
-        assert!(!h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0 - 1e-9));
+        assert!(h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0, 1.0));
+        assert!(!h.steps_within(&[53.0, 50.0, 50.0, 50.0], 1.0, 1.0 - 1e-9));
         // The latest step counts as well, on any wheel.
-        assert!(!h.steps_within(&[52.0, 50.0, 50.0, 51.5], 1.0));
+        assert!(!h.steps_within(&[52.0, 50.0, 50.0, 51.5], 1.0, 1.0));
         // A step of 8 rad/s (52 to 60) is found while it is in the window, and forgotten
         // once it is older.
         let at = [60.0, 50.0, 50.0, 50.0];
         for _ in 0..2 {
-            h.push(&at);
-            assert!(!h.steps_within(&at, 7.9));
+            h.push(&at, 1.0);
+            assert!(!h.steps_within(&at, 1.0, 7.9));
         }
-        h.push(&at);
-        assert!(h.steps_within(&at, 0.0));
+        h.push(&at, 1.0);
+        assert!(h.steps_within(&at, 1.0, 0.0));
+    }
+
+    #[test]
+    fn each_wheel_step_is_judged_over_its_own_cycle() {
+        // 5 ms cycles at 2000 rad/s2: 10 rad/s a cycle. FL's sensor jumps by 30 rad/s.
+        let mut h = WheelHistory::new(4);
+        for w in [50.0, 50.0, 80.0] {
+            h.push(&[w, 50.0, 50.0, 50.0], 0.005);
+        }
+        let now = [80.0, 50.0, 50.0, 50.0];
+        assert!(!h.steps_within(&now, 0.005, 2000.0));
+        // A cycle 27 ms late allows its own step 54 rad/s, not the 5 ms jump before it.
+        assert!(!h.steps_within(&now, 0.027, 2000.0));
+        // Over the late cycle itself a 50 rad/s step is physical, a 55 rad/s one is not.
+        let mut late = WheelHistory::new(4);
+        for _ in 0..3 {
+            late.push(&[50.0; 4], 0.005);
+        }
+        assert!(late.steps_within(&[100.0, 50.0, 50.0, 50.0], 0.027, 2000.0));
+        assert!(!late.steps_within(&[105.0, 50.0, 50.0, 50.0], 0.027, 2000.0));
+        // The jump before the late cycle counted over its own 5 ms: once it is the step into
+        // an older sample, the 27 ms cycle does not stretch it.
+        late.push(&[80.0, 50.0, 50.0, 50.0], 0.005);
+        late.push(&[80.0, 50.0, 50.0, 50.0], 0.027);
+        assert!(!late.steps_within(&[80.0, 50.0, 50.0, 50.0], 0.005, 2000.0));
     }
 
     /// A split-friction launch: the low side's wheels spin at three times the car's speed.
