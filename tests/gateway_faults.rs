@@ -420,3 +420,39 @@ fn a_refused_motor_frame_hides_no_other_motors_range_finding() {
     }
     rig.assert_limits();
 }
+
+/// A wheel-speed sensor that jumps to 1.5x is found by the spread check within 2 cycles; a
+/// control cycle that then comes 25 ms after the one before (four cycles missed) must not
+/// forget it. Each step of the wheel
+/// speeds is judged over its own cycle's time: judged over the late cycle's, the 5 ms jump
+/// read as physical, the motors "confirmed" the jumped wheel (its motor's speed still inside
+/// the wheel's recent band), and the spread was waived with the sensor still wrong
+/// (`plausibility::WheelHistory::steps_within`; found by the gateway fuzz property).
+#[test]
+fn a_wheel_speed_jump_stays_found_across_a_late_cycle() {
+    let mut rig = Rig::new(&["scale:WHEEL_SPEEDS.WHEEL_SPEED_FL*1.5@1.0"]);
+    let late_from = (T_FAULT * 1e6) as u64 + 3 * gateway_support::CYCLE_US;
+    rig.no_cycles = Some((late_from, late_from + 22_000));
+    rig.run_until(T_FAULT + 0.1);
+    let after: Vec<_> = rig.cycles.iter().filter(|c| c.t_s > T_FAULT).collect();
+    let found = after
+        .iter()
+        .position(|c| c.faults & status::FAULT_RANGE != 0)
+        .expect("found");
+    assert!(found < 2, "found in cycle {}", found + 1);
+    let gap = after
+        .windows(2)
+        .map(|w| w[1].t_s - w[0].t_s)
+        .fold(0.0f64, f64::max);
+    assert!(gap > 0.0249, "a cycle came {gap} s after the one before");
+    for c in &after[found..] {
+        assert_ne!(c.report.state, State::Active, "at {} s", c.t_s);
+        assert_ne!(
+            c.faults & status::FAULT_RANGE,
+            0,
+            "at {} s: {:#x}",
+            c.t_s,
+            c.faults
+        );
+    }
+}

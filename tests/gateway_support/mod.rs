@@ -90,6 +90,9 @@ pub struct Rig {
     tx_counters: Vec<Option<u8>>,
     extra: Vec<(Bus, CanFrame)>,
     pub tamper: Vec<Tamper>,
+    /// [us] a window in which no control cycle runs (the frames still arrive): the next
+    /// cycle after it comes late.
+    pub no_cycles: Option<(u64, u64)>,
 }
 
 pub const CYCLE_US: u64 = 5_000;
@@ -128,6 +131,7 @@ impl Rig {
             cycles: Vec::new(),
             extra: Vec::new(),
             tamper: Vec::new(),
+            no_cycles: None,
         }
     }
 
@@ -264,7 +268,10 @@ impl Rig {
             for (bus, f) in std::mem::take(&mut self.extra) {
                 self.gw.on_frame(self.t_us, bus, &f);
             }
-            if self.t_us % CYCLE_US == CYCLE_PHASE_US {
+            let paused = self
+                .no_cycles
+                .is_some_and(|(from, to)| (from..to).contains(&self.t_us));
+            if self.t_us % CYCLE_US == CYCLE_PHASE_US && !paused {
                 let mut out = TxFrames::default();
                 let report = self.gw.cycle(self.t_us, 800, &mut out);
                 let c = self.check_frames(t, report, out);
