@@ -13,8 +13,8 @@
 //!    alone), and for `slip_hold_s` after, the sum may lie anywhere between zero and the
 //!    target (shifted onto the nearer end when it is outside): a wheel that spins under
 //!    drive, or locks under braking, puts no more on the road however much it is given, so
-//!    what the controller's slip limiter takes back is let through. The guard never lets more than the driver's request, or
-//!    the opposite sign, through;
+//!    what the controller's slip limiter takes back is let through. The guard never lets
+//!    more than the driver's request, or the opposite sign, through;
 //! 3. left/right: move torque from the stronger side to the weaker until |L - R| is within
 //!    `lr_diff_limit_nm(speed)` (the sum is kept);
 //! 4. per-motor clamp to `max_torque_nm`;
